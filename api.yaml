@@ -467,19 +467,22 @@ paths:
       - $ref: "#/components/parameters/Trolley"
     post:
       tags: [bills]
-      summary: Freeze the bill (`submitted`); later scans and voids are 409.
+      summary: Freeze the bill (`submitted`) and send the trolley to the best till.
       description: |
-        The trolley's button, its scanner, a cashier or an admin. Pressing it again on a
-        submitted bill answers the same bill. An empty bill cannot be submitted (409).
+        The trolley's button, its scanner, a cashier or an admin. The bill freezes (later scans
+        and voids are 409), the open till with the earliest estimated finish is chosen and the
+        trolley's trip starts (`to_queue`). Pressing it again answers the same bill and the
+        trolley's current till and queue position. An empty bill cannot be submitted (409);
+        neither can any bill while the store has no map (409).
       operationId: checkout
       x-roles: [admin, cashier, scanner, trolley]
       x-trolley-bound: true
       responses:
         "200":
-          description: The frozen bill.
+          description: The frozen bill and the trolley's till.
           content:
             application/json:
-              schema: { $ref: "#/components/schemas/Bill" }
+              schema: { $ref: "#/components/schemas/Checkout" }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
@@ -897,6 +900,52 @@ components:
             payment_id: { type: string }
             amount_minor: { type: integer }
             method: { type: string }
+    Checkout:
+      type: object
+      additionalProperties: false
+      required: [id, trolley, state, currency, lines, total_minor, vat, item_count, notes, trip]
+      description: The frozen bill (as `Bill`) and where the trolley was sent (`trip`).
+      properties:
+        id: { type: [integer, "null"], description: "Null until the first scan." }
+        trolley: { type: integer }
+        state: { $ref: "#/components/schemas/BillState" }
+        currency: { type: string, pattern: "^[A-Z]{3}$" }
+        lines:
+          type: array
+          items: { $ref: "#/components/schemas/Line" }
+        total_minor: { type: integer, minimum: 0 }
+        vat:
+          type: array
+          items: { $ref: "#/components/schemas/VatGroup" }
+        item_count: { type: integer, minimum: 0 }
+        min_age: { type: integer, minimum: 1, description: "Highest age limit on the bill: check ID." }
+        notes:
+          type: array
+          description: Cashier reopen and void reasons.
+          items:
+            type: object
+            required: [action, reason]
+            properties:
+              action: { type: string }
+              line: { type: integer }
+              reason: { type: string }
+        payment:
+          type: object
+          required: [payment_id, amount_minor, method]
+          properties:
+            payment_id: { type: string }
+            amount_minor: { type: integer }
+            method: { type: string }
+        trip: { $ref: "#/components/schemas/TripAssignment" }
+    TripAssignment:
+      type: object
+      additionalProperties: false
+      required: [till, queue_position]
+      properties:
+        till: { type: integer, minimum: 1, description: "The till's id (1-based, as in the map's `tills`)." }
+        queue_position: { type: integer, minimum: 0, description: "1 = next to enter; 0 = at the till." }
+        estimated_wait_ms: { type: integer, minimum: 0, description: "From reaching the queue to entering the till (on the first press only)." }
+        estimated_finish_ms: { type: integer, minimum: 0, description: "From now until its bill is done (on the first press only)." }
     ScanResult:
       type: object
       additionalProperties: false

@@ -18,6 +18,7 @@ use crate::runtime::bills::Bills;
 use crate::runtime::catalogue::Catalogue;
 use crate::runtime::devices::Devices;
 use crate::runtime::events::EventHub;
+use crate::runtime::live::Live;
 use crate::runtime::map::StoreMapHandle;
 use crate::runtime::seed;
 use crate::runtime::simulations::Simulations;
@@ -83,6 +84,17 @@ impl Application {
         )
         .await
         .context("loading the open bills")?;
+        let shutdown = CancellationToken::new();
+        let live = Live::start(
+            config.fleet.clone(),
+            map.clone(),
+            devices.clone(),
+            (),
+            shutdown.clone(),
+            tasks.clone(),
+        )
+        .await
+        .context("starting the living store")?;
         let state = AppState {
             config: Arc::new(config),
             db,
@@ -91,9 +103,10 @@ impl Application {
             bills,
             events,
             map,
+            live,
             simulations: Simulations::per_core(),
             metrics,
-            shutdown: CancellationToken::new(),
+            shutdown,
             tasks,
         };
         Ok(Self {

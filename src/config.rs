@@ -11,6 +11,8 @@ use std::time::Duration;
 
 use crate::domain::gtin::LabelLayouts;
 use crate::domain::money::Currency;
+use crate::domain::till_queue::QueueConfig;
+use crate::runtime::fleet::FleetConfig;
 
 /// A setting that is present but malformed.
 #[derive(Debug, thiserror::Error)]
@@ -58,6 +60,10 @@ pub struct Config {
     /// `TILLWAY_EVENT_CAPACITY`: events kept per live-screen subscriber before it lags
     /// (default 256).
     pub event_capacity: usize,
+    /// The living store: tick, simulated time, cashier timing, stale poses (`TILLWAY_TICK_MS`,
+    /// `TILLWAY_SIM_SPEED`, `TILLWAY_MS_PER_LINE`, `TILLWAY_MS_PER_PAYMENT`,
+    /// `TILLWAY_POSE_STALE_MS`); everything else at [`FleetConfig::default`].
+    pub fleet: FleetConfig,
     /// `TILLWAY_CURRENCY`: the store's ISO 4217 currency code (default `EUR`).
     pub currency: Currency,
     /// `TILLWAY_DEMO_PRODUCTS`: size of the demo catalogue (default 0 = the built-in one;
@@ -137,6 +143,7 @@ impl Config {
             scan_queue: parse(&get, "TILLWAY_SCAN_QUEUE", 4096)?,
             scan_batch_max: parse(&get, "TILLWAY_SCAN_BATCH_MAX", 512)?,
             event_capacity: parse(&get, "TILLWAY_EVENT_CAPACITY", 256)?,
+            fleet: fleet_config(&get)?,
             currency,
             demo_products: parse(&get, "TILLWAY_DEMO_PRODUCTS", 0)?,
             label_layouts,
@@ -221,6 +228,31 @@ fn positive(key: &'static str, n: usize) -> Result<(), ConfigError> {
         });
     }
     Ok(())
+}
+
+fn fleet_config(get: &impl Fn(&str) -> Option<String>) -> Result<FleetConfig, ConfigError> {
+    let d = FleetConfig::default();
+    let cfg = FleetConfig {
+        tick_ms: parse(get, "TILLWAY_TICK_MS", d.tick_ms)?,
+        sim_speed: parse(get, "TILLWAY_SIM_SPEED", d.sim_speed)?,
+        pose_stale_ms: parse(get, "TILLWAY_POSE_STALE_MS", d.pose_stale_ms)?,
+        queue: QueueConfig {
+            ms_per_line: parse(get, "TILLWAY_MS_PER_LINE", d.queue.ms_per_line)?,
+            ms_per_payment: parse(get, "TILLWAY_MS_PER_PAYMENT", d.queue.ms_per_payment)?,
+            ..d.queue
+        },
+        ..d
+    };
+    positive("TILLWAY_TICK_MS", cfg.tick_ms as usize)?;
+    positive("TILLWAY_POSE_STALE_MS", cfg.pose_stale_ms as usize)?;
+    if !(cfg.sim_speed.is_finite() && (0.01..=1000.0).contains(&cfg.sim_speed)) {
+        return Err(ConfigError {
+            key: "TILLWAY_SIM_SPEED",
+            value: cfg.sim_speed.to_string(),
+            reason: "must be a number from 0.01 to 1000".into(),
+        });
+    }
+    Ok(cfg)
 }
 
 #[cfg(test)]

@@ -13,6 +13,7 @@ use crate::runtime::bills::Bills;
 use crate::runtime::catalogue::Catalogue;
 use crate::runtime::devices::Devices;
 use crate::runtime::events::EventHub;
+use crate::runtime::live::Live;
 use crate::runtime::map::StoreMapHandle;
 use crate::runtime::simulations::Simulations;
 use crate::telemetry::Metrics;
@@ -34,6 +35,8 @@ pub struct AppState {
     pub events: EventHub,
     /// The current store map; planning tasks subscribe to its new versions.
     pub map: StoreMapHandle,
+    /// The living store: trips, till queues and one planning task per trolley.
+    pub live: Live,
     /// The planner as a service, bounded in concurrency.
     pub simulations: Simulations,
     /// Prometheus counters.

@@ -7,7 +7,7 @@ use axum::Router;
 use axum::extract::State;
 use axum::http::StatusCode;
 use axum::routing::{get, post};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use super::auth::{TrolleyAccess, TrolleyReaders, TrolleyScanners};
 use super::extract::AppJson;
@@ -17,6 +17,7 @@ use crate::domain::product::Product;
 use crate::error::ApiError;
 use crate::runtime::bills::{BillAnswer, ScanAnswer};
 use crate::runtime::catalogue::{MAX_CODE_CHARS, code_error};
+use crate::runtime::live::fleet_error;
 use crate::state::AppState;
 
 /// `/api/v1/trolleys/{n}/bill…` and `/api/v1/trolleys/{n}/checkout`.
@@ -98,9 +99,54 @@ async fn void(
     Ok((StatusCode::CREATED, Json(answer)))
 }
 
+/// The checkout answer: the frozen bill and where the trolley is sent.
+#[derive(Debug, Serialize)]
+struct CheckoutAnswer {
+    #[serde(flatten)]
+    bill: BillAnswer,
+    trip: TripAnswer,
+}
+
+#[derive(Debug, Serialize)]
+struct TripAnswer {
+    till: u32,
+    queue_position: u32,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    estimated_wait_ms: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    estimated_finish_ms: Option<u64>,
+}
+
+/// Freezes the bill (durably), then queues the trolley at the best till and starts its drive.
+/// A second press answers the trolley's current till and place.
 async fn checkout(
     State(st): State<AppState>,
     access: TrolleyAccess<TrolleyReaders>,
-) -> Result<Json<BillAnswer>, ApiError> {
-    st.bills.checkout(access.trolley).await.map(Json)
+) -> Result<Json<CheckoutAnswer>, ApiError> {
+    let fleet = st.live.fleet()?;
+    let n = access.trolley;
+    let number = u32::try_from(n).map_err(|_| ApiError::not_found("trolley", n))?;
+    let bill = st.bills.checkout(n).await?;
+    let lines = u32::try_from(bill.view.lines.len()).unwrap_or(u32::MAX);
+    let trip = match fleet.checkout(number, lines).await {
+        Ok(a) => TripAnswer {
+            till: a.till,
+            queue_position: a.queue_position,
+            estimated_wait_ms: Some(a.estimated_wait_ms),
+            estimated_finish_ms: Some(a.estimated_finish_ms),
+        },
+        Err(refused) => {
+            let view = fleet.trolley(number).await.map_err(fleet_error)?;
+            match (view.phase.till, view.phase.queue_position) {
+                (Some(till), Some(queue_position)) => TripAnswer {
+                    till,
+                    queue_position,
+                    estimated_wait_ms: None,
+                    estimated_finish_ms: None,
+                },
+                _ => return Err(fleet_error(refused)),
+            }
+        }
+    };
+    Ok(Json(CheckoutAnswer { bill, trip }))
 }

@@ -34,6 +34,7 @@ async fn create_trolley(
     AppJson(body): AppJson<NewTrolley>,
 ) -> Result<(StatusCode, Json<Value>), ApiError> {
     st.devices.add_trolley(&st.db, body.number).await?;
+    st.live.add_trolley(body.number).await?;
     Ok((StatusCode::CREATED, Json(json!({"number": body.number}))))
 }
 

@@ -9,6 +9,7 @@ pub mod catalogue;
 pub mod devices;
 pub mod events;
 pub mod fleet;
+pub mod live;
 pub mod map;
 pub mod seed;
 pub mod simulations;

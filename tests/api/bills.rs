@@ -181,6 +181,15 @@ async fn checkout_freezes_the_bill(app: TestApp) {
     let r = app.post("/api/v1/trolleys/7/checkout", &t, json!({})).await;
     assert_eq!(r.status, 200, "{}", r.text);
     assert_eq!(r.body["state"], "submitted");
+    let till = r.body["trip"]["till"]
+        .as_u64()
+        .expect("checkout names a till");
+    assert!(
+        (1..=3).contains(&till),
+        "one of the demo's three tills: {}",
+        r.text
+    );
+    assert!(r.body["trip"]["estimated_wait_ms"].is_u64(), "{}", r.text);
     let r = scan(&app, 7, "c2", &code, None).await;
     assert_eq!(r.status, 409);
     let r = app
@@ -196,6 +205,11 @@ async fn checkout_freezes_the_bill(app: TestApp) {
         .await;
     assert_eq!(r.status, 200, "pressing again answers the same bill");
     assert_eq!(r.body["state"], "submitted");
+    assert_eq!(
+        r.body["trip"]["till"], till,
+        "and the same till: {}",
+        r.text
+    );
     // The retry of an accepted scan still gets its answer.
     let r = scan(&app, 7, "c1", &code, None).await;
     assert_eq!(r.status, 201);
