@@ -73,6 +73,31 @@ pub struct Config {
     /// `domain::gtin::LabelLayout`), or `none`; default: prefixes 02 and 20–24 as documented
     /// in `domain::gtin::LabelLayouts`.
     pub label_layouts: LabelLayouts,
+    /// The WebSockets' limits and keepalive (`TILLWAY_WS_MAX_MESSAGE_BYTES`,
+    /// `TILLWAY_WS_MESSAGES_PER_S`, `TILLWAY_WS_PING_MS`).
+    pub ws: WsConfig,
+}
+
+/// Limits and keepalive of every WebSocket (trolley, dashboard, display).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WsConfig {
+    /// Largest message a client may send; a larger one closes the socket with 1009 [bytes].
+    pub max_message_bytes: usize,
+    /// Messages a client may send per second (bursts of twice as many); more close the
+    /// socket with 1008 [1/s].
+    pub messages_per_s: u32,
+    /// The server pings this often and drops a client silent for two intervals [ms].
+    pub ping_ms: u64,
+}
+
+impl Default for WsConfig {
+    fn default() -> Self {
+        Self {
+            max_message_bytes: 16 * 1024,
+            messages_per_s: 50,
+            ping_ms: 10_000,
+        }
+    }
 }
 
 impl Config {
@@ -147,7 +172,23 @@ impl Config {
             currency,
             demo_products: parse(&get, "TILLWAY_DEMO_PRODUCTS", 0)?,
             label_layouts,
+            ws: WsConfig {
+                max_message_bytes: parse(
+                    &get,
+                    "TILLWAY_WS_MAX_MESSAGE_BYTES",
+                    WsConfig::default().max_message_bytes,
+                )?,
+                messages_per_s: parse(
+                    &get,
+                    "TILLWAY_WS_MESSAGES_PER_S",
+                    WsConfig::default().messages_per_s,
+                )?,
+                ping_ms: parse(&get, "TILLWAY_WS_PING_MS", WsConfig::default().ping_ms)?,
+            },
         };
+        positive("TILLWAY_WS_MAX_MESSAGE_BYTES", cfg.ws.max_message_bytes)?;
+        positive("TILLWAY_WS_MESSAGES_PER_S", cfg.ws.messages_per_s as usize)?;
+        positive("TILLWAY_WS_PING_MS", cfg.ws.ping_ms as usize)?;
         positive(
             "TILLWAY_DB_MAX_CONNECTIONS",
             cfg.db_max_connections as usize,

@@ -13,6 +13,7 @@ pub mod health;
 pub mod map;
 pub mod products;
 pub mod simulations;
+pub mod ws;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -60,6 +61,7 @@ pub fn router(state: AppState) -> Router {
         .merge(bills::router())
         .merge(simulations::router())
         .merge(map::router())
+        .merge(ws::router())
         .fallback_service(ServeDir::new(static_dir()))
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(

@@ -81,6 +81,8 @@ pub enum AlertKind {
     PoseRecovered,
     /// No route on the map reaches the trolley's goal.
     Unreachable,
+    /// The customer pressed the trolley's help button.
+    Help,
 }
 
 /// An event of one trolley, sent to it alone (its feed). JSON tagged by `type`.

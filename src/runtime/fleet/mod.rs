@@ -500,6 +500,18 @@ impl Fleet {
             .report(source, items, replace, Instant::now());
     }
 
+    /// Raises an alert about trolley `n` on every dashboard (e.g. its help button).
+    pub fn alert(&self, n: u32, kind: AlertKind) -> Result<(), FleetError> {
+        if !self.registry().contains_key(&n) {
+            return Err(FleetError::UnknownTrolley(n));
+        }
+        let _ = self
+            .inner
+            .events
+            .send(FleetEvent::Alert { trolley: n, kind });
+        Ok(())
+    }
+
     /// Every live person now: centre, velocity, radius [m, m/s, m].
     pub fn people(&self) -> Vec<([Real; 2], [Real; 2], Real)> {
         self.inner

@@ -1,0 +1,412 @@
+//! `GET /api/v1/trolleys/{n}/ws`: trolley `n`'s onboard computer (its trolley token only).
+//!
+//! Server → trolley, in this order on connect: its current `phase`, its latest `waypoint` (if
+//! any); then each new waypoint (latest wins: a slow trolley skips stale ones, never gets a
+//! backlog) and its `phase`, `call`, `stop` and `resume` events in order. When its event stream
+//! lags, the missed events are replaced by its current `phase`.
+//!
+//! Trolley → server: `pose` (its pose is the truth while it is connected; a pose older than
+//! `TILLWAY_POSE_STALE_MS` stops it and raises an alert), `obstacles` (what its sensors see,
+//! replacing what it reported before, source `2⁴¹ + n`) and `button`:
+//! * `checkout`: exactly `POST /api/v1/trolleys/{n}/checkout` (freezes the bill, queues the
+//!   trolley at the best till; pressing it again changes nothing). The answer arrives as a
+//!   `phase` event; a refusal (an empty bill, say) as an `error` message.
+//! * `help`: an `alert` of kind `help` on every dashboard; the trip goes on.
+//!
+//! While the socket is open the trolley's device is connected (the server stops simulating its
+//! motion); when it closes, the server moves it again. A newer socket of the same trolley takes
+//! over (the older one is closed with 4409), so a reconnect after a Wi-Fi drop never waits for
+//! the dead socket's ping timeout.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use axum::Extension;
+use axum::extract::State;
+use axum::extract::ws::{WebSocketUpgrade, rejection::WebSocketUpgradeRejection};
+use axum::http::HeaderMap;
+use axum::response::Response;
+use serde::{Deserialize, Serialize};
+use tokio::sync::broadcast::error::RecvError;
+use tokio_util::sync::CancellationToken;
+
+use super::{Control, Inbox, Session, Step, Writer, close};
+use crate::error::ApiError;
+use crate::geometry::Real;
+use crate::http::auth::{Roles, TrolleyAccess};
+use crate::runtime::devices::Role;
+use crate::runtime::fleet::{
+    AlertKind, Fleet, PersonReport, Pose, TrolleyEvent, TrolleyFeed, Waypoint,
+};
+use crate::runtime::live::fleet_error;
+use crate::state::AppState;
+
+/// Only a trolley's own onboard computer.
+#[derive(Debug)]
+pub struct TrolleyDevices;
+impl Roles for TrolleyDevices {
+    const ROLES: &'static [Role] = &[Role::Trolley];
+}
+
+/// Most items in one `obstacles` message.
+pub const MAX_OBSTACLES: usize = 64;
+/// Largest obstacle radius a trolley may report [m].
+pub const MAX_RADIUS_M: Real = 5.0;
+/// Time to live of a reported obstacle without `ttl_ms` [ms].
+pub const DEFAULT_TTL_MS: u64 = 1_000;
+/// Longest time to live a trolley may give an obstacle [ms].
+pub const MAX_TTL_MS: u64 = 10_000;
+
+/// The people source of trolley `n`'s sensors (shoppers use `2⁴⁰ + i`).
+pub fn obstacle_source(n: u32) -> u64 {
+    (2u64 << 40) | u64::from(n)
+}
+
+/// The open trolley sockets: one per trolley, the newest wins. Short lock sections only.
+#[derive(Debug, Clone, Default)]
+pub struct Connections {
+    inner: Arc<Mutex<Tickets>>,
+}
+
+/// The last ticket given out, and each trolley's current ticket with its takeover token.
+type Tickets = (u64, HashMap<u32, (u64, CancellationToken)>);
+
+impl Connections {
+    /// Takes trolley `n` over: closes its older socket; answers this socket's ticket.
+    fn claim(&self, n: u32) -> (u64, CancellationToken) {
+        let mut g = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        g.0 += 1;
+        let ticket = g.0;
+        let token = CancellationToken::new();
+        if let Some((_, old)) = g.1.insert(n, (ticket, token.clone())) {
+            old.cancel();
+        }
+        (ticket, token)
+    }
+
+    /// Gives trolley `n` back; `true` when no newer socket has taken it over.
+    fn release(&self, n: u32, ticket: u64) -> bool {
+        let mut g = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        if g.1.get(&n).is_some_and(|(t, _)| *t == ticket) {
+            g.1.remove(&n);
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// The upgrade: 401, 403 (not this trolley's token), 400, 404, 409 (no map yet), 426.
+pub(crate) async fn upgrade(
+    State(st): State<AppState>,
+    Extension(conns): Extension<Connections>,
+    access: TrolleyAccess<TrolleyDevices>,
+    headers: HeaderMap,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> Result<Response, ApiError> {
+    let fleet = st.live.fleet()?.clone();
+    let n = u32::try_from(access.trolley)
+        .map_err(|_| ApiError::not_found("trolley", access.trolley))?;
+    let feed = fleet.feed(n).map_err(fleet_error)?;
+    let ws = super::accept(ws, &headers, &st.config.ws)?;
+    let tasks = st.tasks.clone();
+    Ok(ws.on_upgrade(move |socket| {
+        tasks.track_future(async move {
+            let (ticket, replaced) = conns.claim(n);
+            if let Err(e) = fleet.connect_device(n) {
+                tracing::warn!(trolley.id = n, error = %e, "trolley socket: no such trolley");
+                return;
+            }
+            tracing::info!(trolley.id = n, "trolley socket open");
+            // The trust engineer's `auth_guard(&principal)` goes here when it lands.
+            let revoked = CancellationToken::new();
+            let Session {
+                writer,
+                control,
+                reader,
+            } = Session::new(socket, &st, replaced, revoked);
+            let mut inbox = TrolleyInbox {
+                st: st.clone(),
+                fleet: fleet.clone(),
+                n,
+            };
+            super::run(&st, reader, &mut inbox, send(writer, control, feed)).await;
+            if conns.release(n, ticket) {
+                let _ = fleet.disconnect_device(n);
+            }
+            tracing::info!(trolley.id = n, "trolley socket closed");
+        })
+    }))
+}
+
+/// What the server sends a trolley (besides its [`TrolleyEvent`]s).
+#[derive(Debug, Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+enum ToTrolley<'a> {
+    Waypoint(&'a Waypoint),
+}
+
+/// The send task: waypoints (latest wins), events in order, control.
+async fn send(mut w: Writer, mut ctl: Control, mut feed: TrolleyFeed) {
+    let phase = TrolleyEvent::Phase(*feed.status.borrow());
+    if !w.json(&phase).await {
+        return;
+    }
+    let current = *feed.waypoints.borrow_and_update();
+    if let Some(wp) = current
+        && !w.json(&ToTrolley::Waypoint(&wp)).await
+    {
+        return;
+    }
+    loop {
+        let ok = tokio::select! {
+            biased;
+            step = ctl.next() => match step {
+                Step::Send(m) => w.send(m).await,
+                Step::Close(code, why) => return w.close(code, why).await,
+                Step::Stop => return,
+            },
+            ev = feed.events.recv() => match ev {
+                Ok(ev) => w.json(&ev).await,
+                Err(RecvError::Lagged(missed)) => {
+                    tracing::debug!(missed, "trolley feed lagged; resending the phase");
+                    let now = *feed.status.borrow();
+                    w.json(&TrolleyEvent::Phase(now)).await
+                }
+                Err(RecvError::Closed) => return w.close(close::GOING_AWAY, "the store is shutting down").await,
+            },
+            changed = feed.waypoints.changed() => {
+                if changed.is_err() {
+                    return w.close(close::GOING_AWAY, "the store is shutting down").await;
+                }
+                let wp = *feed.waypoints.borrow_and_update();
+                match wp {
+                    Some(wp) => w.json(&ToTrolley::Waypoint(&wp)).await,
+                    None => true,
+                }
+            }
+        };
+        if !ok {
+            return;
+        }
+    }
+}
+
+/// What a trolley may send.
+#[derive(Debug, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+enum FromTrolley {
+    /// Where it is.
+    Pose {
+        x: Real,
+        y: Real,
+        heading_rad: Real,
+        #[serde(default)]
+        speed_mps: Real,
+    },
+    /// What its sensors see.
+    Obstacles { items: Vec<Seen> },
+    /// A button pressed on the trolley.
+    Button { button: Button },
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Seen {
+    x: Real,
+    y: Real,
+    #[serde(default)]
+    vx: Real,
+    #[serde(default)]
+    vy: Real,
+    radius_m: Real,
+    #[serde(default)]
+    ttl_ms: Option<u64>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Button {
+    Checkout,
+    Help,
+}
+
+struct TrolleyInbox {
+    st: AppState,
+    fleet: Fleet,
+    n: u32,
+}
+
+impl Inbox for TrolleyInbox {
+    async fn text(&mut self, text: &str) -> Result<(), String> {
+        let msg: FromTrolley =
+            serde_json::from_str(text).map_err(|e| format!("unreadable message: {e}"))?;
+        match msg {
+            FromTrolley::Pose {
+                x,
+                y,
+                heading_rad,
+                speed_mps,
+            } => self
+                .fleet
+                .report_pose(
+                    self.n,
+                    Pose {
+                        x,
+                        y,
+                        heading_rad,
+                        speed_mps,
+                    },
+                )
+                .map_err(|e| e.to_string()),
+            FromTrolley::Obstacles { items } => {
+                let items = obstacles(&items)?;
+                self.fleet
+                    .report_people(obstacle_source(self.n), &items, true);
+                Ok(())
+            }
+            FromTrolley::Button {
+                button: Button::Help,
+            } => self
+                .fleet
+                .alert(self.n, AlertKind::Help)
+                .map_err(|e| e.to_string()),
+            FromTrolley::Button {
+                button: Button::Checkout,
+            } => self.checkout().await,
+        }
+    }
+}
+
+impl TrolleyInbox {
+    /// The checkout button: what `POST /api/v1/trolleys/{n}/checkout` does.
+    async fn checkout(&self) -> Result<(), String> {
+        let bill = self
+            .st
+            .bills
+            .checkout(i64::from(self.n))
+            .await
+            .map_err(|e| e.to_string())?;
+        let lines = u32::try_from(bill.view.lines.len()).unwrap_or(u32::MAX);
+        match self.fleet.checkout(self.n, lines).await {
+            Ok(_) => Ok(()),
+            Err(refused) => {
+                // Pressed again: already on its way to (or at) a till.
+                let view = self
+                    .fleet
+                    .trolley(self.n)
+                    .await
+                    .map_err(|e| e.to_string())?;
+                if view.phase.till.is_some() {
+                    Ok(())
+                } else {
+                    Err(refused.to_string())
+                }
+            }
+        }
+    }
+}
+
+/// Checks and converts an `obstacles` message.
+fn obstacles(items: &[Seen]) -> Result<Vec<PersonReport>, String> {
+    if items.len() > MAX_OBSTACLES {
+        return Err(format!(
+            "{} obstacles in one message; at most {MAX_OBSTACLES}",
+            items.len()
+        ));
+    }
+    items
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let finite = [s.x, s.y, s.vx, s.vy, s.radius_m]
+                .iter()
+                .all(|v| v.is_finite());
+            if !finite {
+                return Err(format!("obstacle {i}: every number must be finite"));
+            }
+            if !(s.radius_m > 0.0 && s.radius_m <= MAX_RADIUS_M) {
+                return Err(format!(
+                    "obstacle {i}: radius_m must be above 0 and at most {MAX_RADIUS_M}"
+                ));
+            }
+            let ttl_ms = s.ttl_ms.unwrap_or(DEFAULT_TTL_MS);
+            if ttl_ms == 0 || ttl_ms > MAX_TTL_MS {
+                return Err(format!(
+                    "obstacle {i}: ttl_ms must be from 1 to {MAX_TTL_MS}"
+                ));
+            }
+            Ok(PersonReport {
+                x: s.x,
+                y: s.y,
+                vx: s.vx,
+                vy: s.vy,
+                radius_m: s.radius_m,
+                ttl_ms,
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_parse_or_are_refused_with_a_reason() {
+        let ok = [
+            r#"{"type":"pose","x":1,"y":2,"heading_rad":0.5,"speed_mps":0.3}"#,
+            r#"{"type":"pose","x":1,"y":2,"heading_rad":0}"#,
+            r#"{"type":"obstacles","items":[{"x":1,"y":2,"vx":0,"vy":0,"radius_m":0.3}]}"#,
+            r#"{"type":"button","button":"checkout"}"#,
+            r#"{"type":"button","button":"help"}"#,
+        ];
+        for m in ok {
+            assert!(serde_json::from_str::<FromTrolley>(m).is_ok(), "{m}");
+        }
+        let bad = [
+            r#"{"type":"pose","x":"a","y":2,"heading_rad":0}"#,
+            r#"{"type":"teleport"}"#,
+            r#"{"type":"button","button":"self_destruct"}"#,
+            r#"{"type":"pose","x":1,"y":2,"heading_rad":0,"extra":1}"#,
+            "[]",
+        ];
+        for m in bad {
+            assert!(serde_json::from_str::<FromTrolley>(m).is_err(), "{m}");
+        }
+    }
+
+    #[test]
+    fn obstacles_are_bounded() {
+        let one = |r: Real, ttl: Option<u64>| Seen {
+            x: 1.0,
+            y: 1.0,
+            vx: 0.0,
+            vy: 0.0,
+            radius_m: r,
+            ttl_ms: ttl,
+        };
+        assert_eq!(
+            obstacles(&[one(0.3, None)]).unwrap()[0].ttl_ms,
+            DEFAULT_TTL_MS
+        );
+        assert!(obstacles(&[one(0.0, None)]).is_err());
+        assert!(obstacles(&[one(Real::NAN, None)]).is_err());
+        assert!(obstacles(&[one(0.3, Some(MAX_TTL_MS + 1))]).is_err());
+        let many: Vec<Seen> = (0..=MAX_OBSTACLES).map(|_| one(0.3, None)).collect();
+        assert!(obstacles(&many).is_err());
+    }
+
+    #[test]
+    fn a_newer_socket_takes_the_trolley_over() {
+        let c = Connections::default();
+        let (a, ta) = c.claim(3);
+        let (b, tb) = c.claim(3);
+        assert!(ta.is_cancelled() && !tb.is_cancelled());
+        assert!(
+            !c.release(3, a),
+            "the older socket must not disconnect the device"
+        );
+        assert!(c.release(3, b));
+    }
+}
