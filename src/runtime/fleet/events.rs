@@ -41,13 +41,16 @@ pub enum DriveMode {
 }
 
 /// The next point a trolley should drive to. JSON:
-/// `{"seq":12,"t_ms":1200,"x":10.5,"y":3.2,"speed_mps":1.0,"mode":"moving"}`.
+/// `{"seq":12,"t_ms":1200,"t_us":1765629000123456,"x":10.5,"y":3.2,"speed_mps":1.0,"mode":"moving"}`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Waypoint {
     /// Increases by one per published waypoint of this trolley.
     pub seq: u64,
     /// When it was planned [ms since the fleet started, wall clock].
     pub t_ms: u64,
+    /// When the planning task published it [µs since the Unix epoch, the server's system clock]:
+    /// a client on the same machine measures its latency against its own clock.
+    pub t_us: u64,
     /// East [m].
     pub x: Real,
     /// North [m].

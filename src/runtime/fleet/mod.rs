@@ -377,7 +377,7 @@ impl Fleet {
                     phase: t.info,
                     pose,
                     lines: t.lines,
-                    device: live.device,
+                    device: e.device.borrow().connected,
                     stopped: live.stopped,
                     path: live.path.to_vec(),
                 })

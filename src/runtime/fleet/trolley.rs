@@ -294,6 +294,7 @@ impl TrolleyTask {
                 let wp = Waypoint {
                     seq,
                     t_ms: now.saturating_duration_since(self.epoch).as_millis() as u64,
+                    t_us: unix_us(),
                     x: target.x,
                     y: target.y,
                     speed_mps: vel.norm(),
@@ -373,4 +374,11 @@ fn guard(view: &WorldView<'_>, here: Point2<Real>, to: Point2<Real>) -> bool {
             (m.surface_at(to, m.now).distance - r).min(m.surface_at(mid, m.now).distance - r);
         d_then >= 0.0 || d_then >= d_now
     })
+}
+
+/// Now [µs since the Unix epoch, system clock] (0 if the clock is before 1970).
+fn unix_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
 }
