@@ -595,6 +595,161 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
 
+  # --- WebSockets (engineer ws): upgrades here, every message under components/schemas Ws*,
+  # listed with an example each in the operation's x-websocket-messages.
+  /api/v1/trolleys/{n}/ws:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    get:
+      tags: [live]
+      summary: Trolley n's onboard computer (WebSocket; its own trolley token only).
+      description: |
+        JSON text frames, each with a `type`. On connect the server sends the trolley's current
+        `phase` and its latest `waypoint` (if any), then each new waypoint (latest wins: a slow
+        trolley skips stale ones, it never gets a backlog) and its `phase`, `call`, `stop` and
+        `resume` events in order; when its event stream lags, the missed events are replaced by
+        its current `phase`. `t_ms` is milliseconds since the fleet started; `t_us` is when the
+        planning task published the waypoint, microseconds since the Unix epoch on the server's
+        clock (for latency measurements on the same machine).
+
+        The trolley sends `pose` (while the socket is open its pose is the truth; a pose older
+        than `TILLWAY_POSE_STALE_MS` makes the server send `stop` and raise a `stale_pose` alert,
+        a fresh one `resume`), `obstacles` (what its sensors see; each message replaces the
+        previous one; at most 64 items, `ttl_ms` default 1000, at most 10000) and `button`:
+        `checkout` does what `POST /api/v1/trolleys/{n}/checkout` does (the trip's answer comes
+        as `phase` events; a refusal as an `error`), `help` raises a `help` alert on every
+        dashboard. A message the server cannot use is answered `{"type":"error","detail"}`.
+
+        Limits: messages larger than `TILLWAY_WS_MAX_MESSAGE_BYTES` close the socket with 1009;
+        more than `TILLWAY_WS_MESSAGES_PER_S` per second (bursts of twice as many) with 1008.
+        The server pings every `TILLWAY_WS_PING_MS` and drops a client silent for two intervals.
+        Close codes: 1001 server shutdown, 4401 the token was revoked, 4409 a newer socket of
+        the same trolley took over. While the socket is open the trolley counts as driven by
+        its device; when it closes, the server moves the trolley again.
+      operationId: trolleySocket
+      x-roles: [trolley]
+      x-trolley-bound: true
+      x-websocket-messages:
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsPhase" }
+          example: { type: phase, phase: queued, till: 2, queue_position: 3, slot: 2 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsWaypoint" }
+          example: { type: waypoint, seq: 12, t_ms: 1200, t_us: 1765629000123456, x: 10.5, y: 3.2, speed_mps: 1.0, mode: moving }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsTrolleyCall" }
+          example: { type: call, till: 2 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsStop" }
+          example: { type: stop }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsResume" }
+          example: { type: resume }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsError" }
+          example: { type: error, detail: "obstacle 0: radius_m must be above 0 and at most 5" }
+        - direction: client
+          schema: { $ref: "#/components/schemas/WsPose" }
+          example: { type: pose, x: 10.4, y: 3.1, heading_rad: 1.57, speed_mps: 0.8 }
+        - direction: client
+          schema: { $ref: "#/components/schemas/WsObstacles" }
+          example: { type: obstacles, items: [{ x: 12.0, y: 3.5, vx: -0.4, vy: 0.0, radius_m: 0.3, ttl_ms: 500 }] }
+        - direction: client
+          schema: { $ref: "#/components/schemas/WsButton" }
+          example: { type: button, button: checkout }
+      responses:
+        "101": { description: "Switching Protocols: the WebSocket is open." }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "426": { $ref: "#/components/responses/UpgradeRequired" }
+  /api/v1/dashboard/ws:
+    get:
+      tags: [live]
+      summary: The cashier dashboard's live store (WebSocket; cashier session, admin or cashier token).
+      description: |
+        First a `snapshot` (every trolley, till and bill with something on it), then the fleet's
+        events — `waypoint` (with the pose), `path` (the planned route ahead, on every new goal),
+        `phase`, `queue`, `alert`, `call`, `map` — and `bill` changes. A client that lags gets a
+        fresh `snapshot` instead of the events it missed, never a disconnect (only a client that
+        stops reading altogether is dropped, after a 10 s write timeout). The dashboard sends
+        nothing but pings and pongs; anything else is answered with an `error`. Same limits,
+        keepalive and close codes as the trolley socket; a browser `Origin` must be this server.
+      operationId: dashboardSocket
+      x-roles: [admin, cashier]
+      x-websocket-messages:
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsSnapshot" }
+          example:
+            type: snapshot
+            map_version: 1
+            trolleys:
+              - { number: 4, phase: queued, till: 2, queue_position: 3, slot: 2, pose: { x: 40.2, y: 6.0, heading_rad: 3.14, speed_mps: 0.0 }, lines: 12, device: false, stopped: false, path: [[40.2, 6.0], [38.0, 6.0]] }
+            tills:
+              - { id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4] }
+            bills:
+              - { trolley: 4, state: submitted, total_minor: 2397, item_count: 14 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsFleetWaypoint" }
+          example: { type: waypoint, trolley: 4, seq: 12, t_ms: 1200, t_us: 1765629000123456, x: 10.5, y: 3.2, speed_mps: 1.0, mode: moving, pose: { x: 10.4, y: 3.1, heading_rad: 1.57, speed_mps: 1.0 } }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsPath" }
+          example: { type: path, trolley: 4, points: [[10.4, 3.1], [20.0, 3.0], [40.0, 6.0]] }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsFleetPhase" }
+          example: { type: phase, trolley: 4, phase: queued, till: 2, queue_position: 3, slot: 2 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsQueue" }
+          example: { type: queue, id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4] }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsAlert" }
+          example: { type: alert, trolley: 4, kind: stale_pose }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsCall" }
+          example: { type: call, till: 2, trolley: 9 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsMap" }
+          example: { type: map, version: 2 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsBill" }
+          example: { type: bill, trolley: 4, state: open, total_minor: 2397, item_count: 14 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsError" }
+          example: { type: error, detail: "this socket takes no messages" }
+      responses:
+        "101": { description: "Switching Protocols: the WebSocket is open." }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "426": { $ref: "#/components/responses/UpgradeRequired" }
+  /api/v1/display/ws:
+    get:
+      tags: [live]
+      summary: The customer display board (WebSocket; no login; no prices, no names).
+      description: |
+        `board` (every till: whether it is open, the trolley it serves, the trolley numbers
+        queued, head first) on connect and after every queue change, and `call` when a cashier
+        calls a customer. Same limits, keepalive and close codes as the other sockets.
+      operationId: displaySocket
+      security: []
+      x-roles: []
+      x-websocket-messages:
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsBoard" }
+          example: { type: board, tills: [{ id: 1, name: "Till 1", open: true, serving: null, queue: [] }, { id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4] }] }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsCall" }
+          example: { type: call, till: 2, trolley: 9 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsError" }
+          example: { type: error, detail: "this socket takes no messages" }
+      responses:
+        "101": { description: "Switching Protocols: the WebSocket is open." }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "426": { $ref: "#/components/responses/UpgradeRequired" }
+
 components:
   securitySchemes:
     bearer:
@@ -961,6 +1116,240 @@ components:
         state: { $ref: "#/components/schemas/BillState" }
         total_minor: { type: integer, minimum: 0 }
         item_count: { type: integer, minimum: 0 }
+    # --- WebSocket messages (engineer ws); see the x-websocket-messages of the socket routes.
+    WsTripPhase:
+      oneOf:
+        - enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released]
+        - type: "null"
+    WsOptionalInt:
+      oneOf:
+        - { type: integer, minimum: 0 }
+        - type: "null"
+    WsDriveMode:
+      enum: [moving, blocked, arrived, idle, stopped]
+    WsPoseData:
+      type: object
+      additionalProperties: false
+      required: [x, y, heading_rad, speed_mps]
+      properties:
+        x: { type: number, description: "East [m]." }
+        y: { type: number, description: "North [m]." }
+        heading_rad: { type: number, description: "Heading from +x, counter-clockwise [rad]." }
+        speed_mps: { type: number, description: "Speed [m/s]." }
+    WsTillView:
+      type: object
+      additionalProperties: false
+      required: [id, name, open, serving, queue]
+      properties:
+        id: { type: integer, minimum: 0 }
+        name: { type: string }
+        open: { type: boolean }
+        serving: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue: { type: array, items: { type: integer, minimum: 0 }, description: "Trolley numbers, head first." }
+    WsTrolleyView:
+      type: object
+      additionalProperties: false
+      required: [number, phase, till, queue_position, slot, pose, lines, device, stopped, path]
+      properties:
+        number: { type: integer, minimum: 0 }
+        phase: { $ref: "#/components/schemas/WsTripPhase" }
+        till: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue_position: { $ref: "#/components/schemas/WsOptionalInt" }
+        slot: { $ref: "#/components/schemas/WsOptionalInt" }
+        pose: { $ref: "#/components/schemas/WsPoseData" }
+        lines: { type: integer, minimum: 0 }
+        device: { type: boolean, description: "A device drives it (else the server moves it)." }
+        stopped: { type: boolean, description: "Stopped for a stale pose." }
+        path: { type: array, items: { $ref: "#/components/schemas/XY" }, description: "The planned path ahead [m]." }
+    WsPhase:
+      type: object
+      additionalProperties: false
+      required: [type, phase, till, queue_position, slot]
+      properties:
+        type: { const: phase }
+        phase: { $ref: "#/components/schemas/WsTripPhase" }
+        till: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue_position: { $ref: "#/components/schemas/WsOptionalInt" }
+        slot: { $ref: "#/components/schemas/WsOptionalInt" }
+    WsWaypoint:
+      type: object
+      additionalProperties: false
+      required: [type, seq, t_ms, t_us, x, y, speed_mps, mode]
+      properties:
+        type: { const: waypoint }
+        seq: { type: integer, minimum: 1, description: "Increases by one per published waypoint of this trolley." }
+        t_ms: { type: integer, minimum: 0, description: "When it was planned [ms since the fleet started]." }
+        t_us: { type: integer, minimum: 0, description: "When it was published [µs since the Unix epoch, server clock]." }
+        x: { type: number }
+        y: { type: number }
+        speed_mps: { type: number, minimum: 0 }
+        mode: { $ref: "#/components/schemas/WsDriveMode" }
+    WsTrolleyCall:
+      type: object
+      additionalProperties: false
+      required: [type, till]
+      properties:
+        type: { const: call }
+        till: { type: integer, minimum: 0 }
+    WsStop:
+      type: object
+      additionalProperties: false
+      required: [type]
+      properties: { type: { const: stop } }
+    WsResume:
+      type: object
+      additionalProperties: false
+      required: [type]
+      properties: { type: { const: resume } }
+    WsError:
+      type: object
+      additionalProperties: false
+      required: [type, detail]
+      properties:
+        type: { const: error }
+        detail: { type: string }
+    WsPose:
+      type: object
+      additionalProperties: false
+      required: [type, x, y, heading_rad]
+      properties:
+        type: { const: pose }
+        x: { type: number }
+        y: { type: number }
+        heading_rad: { type: number }
+        speed_mps: { type: number, default: 0 }
+    WsObstacles:
+      type: object
+      additionalProperties: false
+      required: [type, items]
+      properties:
+        type: { const: obstacles }
+        items:
+          type: array
+          maxItems: 64
+          items:
+            type: object
+            additionalProperties: false
+            required: [x, y, radius_m]
+            properties:
+              x: { type: number }
+              y: { type: number }
+              vx: { type: number, default: 0 }
+              vy: { type: number, default: 0 }
+              radius_m: { type: number, exclusiveMinimum: 0, maximum: 5 }
+              ttl_ms: { type: integer, minimum: 1, maximum: 10000, default: 1000 }
+    WsButton:
+      type: object
+      additionalProperties: false
+      required: [type, button]
+      properties:
+        type: { const: button }
+        button: { enum: [checkout, help] }
+    WsSnapshot:
+      type: object
+      additionalProperties: false
+      required: [type, map_version, trolleys, tills, bills]
+      properties:
+        type: { const: snapshot }
+        map_version: { type: integer, minimum: 0 }
+        trolleys: { type: array, items: { $ref: "#/components/schemas/WsTrolleyView" } }
+        tills: { type: array, items: { $ref: "#/components/schemas/WsTillView" } }
+        bills:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [trolley, state, total_minor, item_count]
+            properties:
+              trolley: { type: integer }
+              state: { $ref: "#/components/schemas/BillState" }
+              total_minor: { type: integer, minimum: 0 }
+              item_count: { type: integer, minimum: 0 }
+    WsFleetWaypoint:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, seq, t_ms, t_us, x, y, speed_mps, mode, pose]
+      properties:
+        type: { const: waypoint }
+        trolley: { type: integer, minimum: 0 }
+        seq: { type: integer, minimum: 1 }
+        t_ms: { type: integer, minimum: 0 }
+        t_us: { type: integer, minimum: 0 }
+        x: { type: number }
+        y: { type: number }
+        speed_mps: { type: number, minimum: 0 }
+        mode: { $ref: "#/components/schemas/WsDriveMode" }
+        pose: { $ref: "#/components/schemas/WsPoseData" }
+    WsPath:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, points]
+      properties:
+        type: { const: path }
+        trolley: { type: integer, minimum: 0 }
+        points: { type: array, items: { $ref: "#/components/schemas/XY" } }
+    WsFleetPhase:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, phase, till, queue_position, slot]
+      properties:
+        type: { const: phase }
+        trolley: { type: integer, minimum: 0 }
+        phase: { $ref: "#/components/schemas/WsTripPhase" }
+        till: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue_position: { $ref: "#/components/schemas/WsOptionalInt" }
+        slot: { $ref: "#/components/schemas/WsOptionalInt" }
+    WsQueue:
+      type: object
+      additionalProperties: false
+      required: [type, id, name, open, serving, queue]
+      properties:
+        type: { const: queue }
+        id: { type: integer, minimum: 0 }
+        name: { type: string }
+        open: { type: boolean }
+        serving: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue: { type: array, items: { type: integer, minimum: 0 } }
+    WsAlert:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, kind]
+      properties:
+        type: { const: alert }
+        trolley: { type: integer, minimum: 0 }
+        kind: { enum: [stale_pose, pose_recovered, unreachable, help] }
+    WsCall:
+      type: object
+      additionalProperties: false
+      required: [type, till, trolley]
+      properties:
+        type: { const: call }
+        till: { type: integer, minimum: 0 }
+        trolley: { type: integer, minimum: 0 }
+    WsMap:
+      type: object
+      additionalProperties: false
+      required: [type, version]
+      properties:
+        type: { const: map }
+        version: { type: integer, minimum: 0 }
+    WsBill:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, state, total_minor, item_count]
+      properties:
+        type: { const: bill }
+        trolley: { type: integer }
+        state: { $ref: "#/components/schemas/BillState" }
+        total_minor: { type: integer, minimum: 0 }
+        item_count: { type: integer, minimum: 0 }
+    WsBoard:
+      type: object
+      additionalProperties: false
+      required: [type, tills]
+      properties:
+        type: { const: board }
+        tills: { type: array, items: { $ref: "#/components/schemas/WsTillView" } }
   responses:
     BadRequest:
       description: Malformed request (JSON syntax, path or query parameters).
@@ -1004,6 +1393,11 @@ components:
           schema: { $ref: "#/components/schemas/Problem" }
     Unavailable:
       description: The database cannot take the request now; retry.
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    UpgradeRequired:
+      description: Not a WebSocket handshake (this route speaks WebSocket only).
       content:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }

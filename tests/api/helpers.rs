@@ -439,6 +439,14 @@ impl Contract {
         );
     }
 
+    /// What is wrong with `value` under the schema at `pointer` (a JSON pointer into api.yaml).
+    pub fn errors_at(&self, pointer: &str, value: &Value) -> Vec<String> {
+        self.validator(pointer)
+            .iter_errors(value)
+            .map(|e| format!("{} at {}", e, e.instance_path()))
+            .collect()
+    }
+
     fn validator(&self, pointer: &str) -> std::sync::Arc<jsonschema::Validator> {
         let mut cache = self.validators.lock().unwrap();
         cache

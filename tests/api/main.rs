@@ -12,3 +12,4 @@ mod health;
 mod map;
 mod products;
 mod simulations;
+mod ws;
