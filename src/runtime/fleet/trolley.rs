@@ -279,14 +279,23 @@ impl TrolleyTask {
                     }
                 }
             };
-            let board_vel = if dev.connected {
-                let h = pose.heading_rad;
-                Vector2::new(h.cos(), h.sin()) * if stopped { 0.0 } else { pose.speed_mps }
+            // A device moving to its waypoint is on the board at the waypoint, as a simulated
+            // trolley is at its step at once: its reported pose lags a round trip behind, and
+            // neighbours planning against that lagging pose stepped into the gap (measured:
+            // 7 cm overlaps with 30 device-driven trolleys in tests/api/ws.rs).
+            let (board_pos, board_vel) = if !dev.connected {
+                (Point2::new(pose.x, pose.y), vel)
+            } else if !stopped && mode == DriveMode::Moving {
+                (target, vel)
             } else {
-                vel
+                let h = pose.heading_rad;
+                let v = if stopped { 0.0 } else { pose.speed_mps };
+                (
+                    Point2::new(pose.x, pose.y),
+                    Vector2::new(h.cos(), h.sin()) * v,
+                )
             };
-            self.board
-                .set(self.idx, Point2::new(pose.x, pose.y), board_vel);
+            self.board.set(self.idx, board_pos, board_vel);
             let changed = mode != last_mode || matches!(mode, DriveMode::Moving);
             last_mode = mode;
             if changed {
