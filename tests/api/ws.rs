@@ -4,6 +4,7 @@
 //! till, 30 trolleys checking out at once, closing a till with a queue, a stale trolley, a
 //! dashboard that never reads.
 
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 use futures::{SinkExt as _, StreamExt as _};
@@ -508,8 +509,10 @@ async fn drive(
     until: impl Fn(&str) -> bool,
     deadline: Duration,
     mut on_phase: impl FnMut(&str) -> Option<tokio::task::JoinHandle<()>>,
-) -> Vec<String> {
+    reported: Option<Reported>,
+) -> (Vec<String>, Option<u64>) {
     let mut phases: Vec<String> = Vec::new();
+    let mut till = None;
     let mut at: Option<[f64; 2]> = start;
     let mut heading = 0.0f64;
     let mut speed = 0.0f64;
@@ -547,6 +550,7 @@ async fn drive(
                     }
                     "phase" => {
                         let p = v["phase"].as_str().unwrap_or("free").to_owned();
+                        till = v["till"].as_u64().or(till);
                         if phases.last() != Some(&p) {
                             phases.push(p.clone());
                             pending.extend(on_phase(&p));
@@ -554,7 +558,7 @@ async fn drive(
                                 for h in pending {
                                     let _ = h.await;
                                 }
-                                return phases;
+                                return (phases, till);
                             }
                         }
                     }
@@ -564,6 +568,9 @@ async fn drive(
             }
         }
         if let Some([x, y]) = at {
+            if let Some(r) = &reported {
+                r.lock().unwrap().insert(n, [x, y]);
+            }
             ws.send(
                 json!({"type": "pose", "x": x, "y": y, "heading_rad": heading, "speed_mps": speed}),
             )
@@ -571,6 +578,9 @@ async fn drive(
         }
     }
 }
+
+/// Where each device-driven trolley last said it is (its real position).
+type Reported = std::sync::Arc<std::sync::Mutex<BTreeMap<u32, [f64; 2]>>>;
 
 /// Whether `seen` follows the trip's order (each phase after the one before it).
 fn in_trip_order(seen: &[String]) -> bool {
@@ -619,13 +629,14 @@ async fn a_trolley_follows_its_waypoints_from_an_aisle_to_the_till(app: TestApp)
     fill(&app, 6).await;
     ws.send(json!({"type": "button", "button": "checkout"}))
         .await;
-    let phases = drive(
+    let (phases, _) = drive(
         ws,
         6,
         Some([f64::from(aisle.x), f64::from(aisle.y)]),
         |p| p == "at_till",
         Duration::from_secs(120),
         |_| None,
+        None,
     )
     .await;
     assert!(in_trip_order(&phases), "{phases:?}");
@@ -637,4 +648,410 @@ async fn a_trolley_follows_its_waypoints_from_an_aisle_to_the_till(app: TestApp)
     let till = map.till(view.phase.till.unwrap()).unwrap();
     let d = ((view.pose.x - till.stop.x).powi(2) + (view.pose.y - till.stop.y).powi(2)).sqrt();
     assert!(d <= 0.5, "{d} m from the till stop");
+}
+
+/// Gives the store trolleys `from..=to` with a trolley device token each (the demo has 20).
+async fn more_trolleys(app: &TestApp, from: i64, to: i64) -> BTreeMap<i64, String> {
+    let admin = app.admin();
+    let mut tokens = BTreeMap::new();
+    for n in from..=to {
+        if n > 20 {
+            let r = app
+                .post("/api/v1/trolleys", &admin, json!({"number": n}))
+                .await;
+            assert_eq!(r.status, 201, "{}", r.text);
+        }
+        let token = if n <= 20 {
+            app.trolley(n)
+        } else {
+            let r = app
+                .post(
+                    "/api/v1/devices",
+                    &admin,
+                    json!({"role": "trolley", "trolley": n}),
+                )
+                .await;
+            assert_eq!(r.status, 201, "{}", r.text);
+            r.body["token"].as_str().unwrap().to_owned()
+        };
+        tokens.insert(n, token);
+    }
+    tokens
+}
+
+/// Aisle points at least 2 m apart, farthest from the tills first.
+fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
+    let map = fleet.map();
+    let mut out: Vec<[f64; 2]> = Vec::new();
+    for p in &map.aisles {
+        let p = [f64::from(p.x), f64::from(p.y)];
+        if out
+            .iter()
+            .all(|q| ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() >= 2.0)
+        {
+            out.push(p);
+        }
+        if out.len() == n {
+            break;
+        }
+    }
+    assert_eq!(out.len(), n, "not enough aisle points");
+    out
+}
+
+/// Trolley footprint of the demo store [m].
+const R: f64 = 0.25;
+/// Positions are sampled while the trolleys move asynchronously: this much slack [m].
+const EPS: f64 = 0.02;
+
+on_both!(thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid);
+
+async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app: TestApp) {
+    let app = restart_with(
+        app,
+        &[("TILLWAY_SIM_SPEED", "4"), ("TILLWAY_TICK_MS", "50")],
+    )
+    .await;
+    let fleet = fleet(&app);
+    let tokens = more_trolleys(&app, 1, 30).await;
+    let starts = aisle_starts(&fleet, 32);
+    // Two people stand in the aisles for the whole run (the last two aisle points).
+    let people = [starts[30], starts[31]];
+    let report_people = {
+        let fleet = fleet.clone();
+        move || {
+            let items: Vec<_> = people
+                .iter()
+                .map(|p| tillway::runtime::fleet::PersonReport {
+                    x: p[0] as _,
+                    y: p[1] as _,
+                    vx: 0.0,
+                    vy: 0.0,
+                    radius_m: 0.3,
+                    ttl_ms: 1_000,
+                })
+                .collect();
+            fleet.report_people(99, &items, true);
+        }
+    };
+    report_people();
+    // The watcher: no overlap, no shelf, no person, sampled every 20 ms until all are paid,
+    // both where the planners see the trolleys (the board) and where the trolleys really are
+    // (a device-driven one where its device last said, the others on the board).
+    let reported: Reported = Default::default();
+    let done = tokio_util::sync::CancellationToken::new();
+    let watcher = tokio::spawn({
+        let fleet = fleet.clone();
+        let done = done.clone();
+        let reported = reported.clone();
+        async move {
+            let world = &fleet.map().world;
+            let (mut pair, mut shelf, mut person) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+            let mut since_people = Instant::now();
+            while !done.is_cancelled() {
+                if since_people.elapsed() > Duration::from_millis(300) {
+                    report_people();
+                    since_people = Instant::now();
+                }
+                let board = fleet.positions();
+                let real: Vec<(u32, [f32; 2])> = {
+                    let r = reported.lock().unwrap();
+                    board
+                        .iter()
+                        .map(|&(n, p)| (n, r.get(&n).map_or(p, |q| [q[0] as f32, q[1] as f32])))
+                        .collect()
+                };
+                for (i, (a, p)) in board.iter().chain(&real).enumerate() {
+                    let pos = if i < board.len() { &board } else { &real };
+                    let i = i % board.len();
+                    let (px, py) = (f64::from(p[0]), f64::from(p[1]));
+                    let c = f64::from(world.clearance_exact(nalgebra::Point2::new(p[0], p[1])));
+                    assert!(c > -EPS, "trolley {a} touches a shelf at {p:?}: {c:.3} m");
+                    shelf = shelf.min(c);
+                    for (b, q) in &pos[i + 1..] {
+                        let d = ((px - f64::from(q[0])).powi(2) + (py - f64::from(q[1])).powi(2))
+                            .sqrt()
+                            - 2.0 * R;
+                        if d <= -EPS {
+                            let snap = fleet.snapshot().await.unwrap();
+                            let of = |n: u32| snap.trolleys.iter().find(|t| t.number == n).cloned();
+                            panic!(
+                                "trolleys {a} and {b} overlap by {:.3} m at {p:?}/{q:?}: {:?} {:?}",
+                                -d,
+                                of(*a).map(|t| (t.phase, t.device)),
+                                of(*b).map(|t| (t.phase, t.device))
+                            );
+                        }
+                        pair = pair.min(d);
+                    }
+                    for h in &people {
+                        let d = ((px - h[0]).powi(2) + (py - h[1]).powi(2)).sqrt() - R - 0.3;
+                        assert!(d > -EPS, "trolley {a} touches a person by {:.3} m", -d);
+                        person = person.min(d);
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            (pair, shelf, person)
+        }
+    });
+    let started = Instant::now();
+    let mut runs = tokio::task::JoinSet::new();
+    for (k, (&n, token)) in tokens.iter().enumerate() {
+        let mut ws = Ws::connect(&app, &format!("/api/v1/trolleys/{n}/ws"), Some(token))
+            .await
+            .unwrap();
+        assert_eq!(ws.next().await["type"], "phase");
+        let start = starts[k];
+        ws.send(json!({"type": "pose", "x": start[0], "y": start[1], "heading_rad": 0.0}))
+            .await;
+        let http = app.http.clone();
+        let url = app.url(&format!("/api/v1/trolleys/{n}/bill/scans"));
+        let cashier = app.cashier();
+        let fleet = fleet.clone();
+        let reported = reported.clone();
+        runs.spawn(async move {
+            // Checkouts spread over one simulated minute (15 s at 4× speed).
+            let wait = Duration::from_millis(500 * k as u64);
+            let ((phases, till), _) = tokio::join!(
+                drive(
+                    ws,
+                    n as u32,
+                    Some(start),
+                    |p| p == "paid",
+                    Duration::from_secs(300),
+                    |p| {
+                        (p == "at_till").then(|| {
+                            let fleet = fleet.clone();
+                            tokio::spawn(async move { fleet.paid(n as u32).await.unwrap() })
+                        })
+                    },
+                    Some(reported.clone()),
+                ),
+                async {
+                    tokio::time::sleep(wait).await;
+                    let p = demo::catalogue()
+                        .into_iter()
+                        .find(|p| p.name == "Bananas")
+                        .unwrap();
+                    let code = demo::code_to_scan(&p, &demo::label_layouts(), 1180).unwrap();
+                    let r = http
+                        .post(&url)
+                        .bearer_auth(&cashier)
+                        .json(&json!({"scan_id": format!("t{n}"), "code": code.short_form()}))
+                        .send()
+                        .await
+                        .unwrap();
+                    assert_eq!(r.status(), 201);
+                    let r = http
+                        .post(url.replace("/bill/scans", "/checkout"))
+                        .bearer_auth(&cashier)
+                        .send()
+                        .await
+                        .unwrap();
+                    assert_eq!(r.status(), 200);
+                }
+            );
+            // The socket is closed: the server moves the trolley again.
+            reported.lock().unwrap().remove(&(n as u32));
+            (n, phases, till)
+        });
+    }
+    let mut tills = std::collections::BTreeSet::new();
+    while let Some(r) = runs.join_next().await {
+        let (n, phases, till) = r.expect("a trolley run panicked");
+        assert!(in_trip_order(&phases), "trolley {n}: {phases:?}");
+        for p in ["to_queue", "at_till", "paid"] {
+            assert!(phases.iter().any(|s| s == p), "trolley {n}: {phases:?}");
+        }
+        tills.insert(till.expect("a till"));
+    }
+    done.cancel();
+    assert!(
+        tills.len() >= 2,
+        "30 trolleys all sent to one till: {tills:?}"
+    );
+    let (pair, shelf, person) = watcher.await.expect("no trolley touched anything");
+    eprintln!(
+        "30 trolleys paid after {:.0} s; closest: trolleys {pair:.3} m, shelves {shelf:.3} m, \
+         people {person:.3} m; tills used {tills:?}",
+        started.elapsed().as_secs_f64()
+    );
+}
+
+/// Fills and checks out trolley `n` over REST (a cashier may do both); its assigned till.
+async fn checkout(app: &TestApp, n: i64) -> u64 {
+    fill(app, n).await;
+    let r = app
+        .post(
+            &format!("/api/v1/trolleys/{n}/checkout"),
+            &app.cashier(),
+            json!({}),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    r.body["trip"]["till"].as_u64().unwrap()
+}
+
+on_both!(closing_a_till_with_a_queue_sends_it_to_the_others);
+
+async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
+    let fleet = fleet(&app);
+    let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    let mut board = Ws::connect(&app, "/api/v1/display/ws", None).await.unwrap();
+    assert_eq!(dash.next().await["type"], "snapshot");
+    assert_eq!(board.next().await["type"], "board");
+    // Nine trolleys check out: each till gets a queue.
+    let mut till_of = BTreeMap::new();
+    for n in 1..=9 {
+        till_of.insert(n, checkout(&app, n).await);
+    }
+    let closing = *till_of.values().next().unwrap();
+    let queued: Vec<i64> = till_of
+        .iter()
+        .filter(|(_, t)| **t == closing)
+        .map(|(n, _)| *n)
+        .collect();
+    assert!(queued.len() >= 2, "{till_of:?}");
+    let moved = fleet.close_till(closing as u32).await.unwrap();
+    assert!(!moved.is_empty(), "closing till {closing} moved nobody");
+    // The board shows it closed, with nobody waiting, and the moved trolleys elsewhere.
+    let deadline = Instant::now() + WAIT;
+    loop {
+        assert!(
+            Instant::now() < deadline,
+            "the board never showed the closed till"
+        );
+        let b = board.next_of("board").await;
+        let tills = b["tills"].as_array().unwrap();
+        let closed = tills.iter().find(|t| t["id"] == closing).unwrap();
+        let elsewhere = moved.iter().all(|m| {
+            let t = u64::from(m.to.till);
+            t != closing
+                && tills.iter().any(|x| {
+                    x["id"] == t
+                        && (x["serving"] == json!(m.trolley)
+                            || x["queue"].as_array().unwrap().contains(&json!(m.trolley)))
+                })
+        });
+        if closed["open"] == false && closed["queue"].as_array().unwrap().is_empty() && elsewhere {
+            break;
+        }
+    }
+    // The dashboard heard of each move as a phase with its new till.
+    let mut told: BTreeMap<u64, u64> = BTreeMap::new();
+    let deadline = Instant::now() + WAIT;
+    while moved
+        .iter()
+        .any(|m| told.get(&u64::from(m.trolley)) != Some(&u64::from(m.to.till)))
+    {
+        assert!(
+            Instant::now() < deadline,
+            "moves not told: {told:?} {moved:?}"
+        );
+        let p = dash.next_of("phase").await;
+        if let Some(t) = p["till"].as_u64() {
+            told.insert(p["trolley"].as_u64().unwrap(), t);
+        }
+    }
+}
+
+on_both!(a_trolley_whose_pose_goes_stale_is_stopped_and_raised);
+
+async fn a_trolley_whose_pose_goes_stale_is_stopped_and_raised(app: TestApp) {
+    let app = restart_with(app, &[("TILLWAY_POSE_STALE_MS", "400")]).await;
+    let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    assert_eq!(dash.next().await["type"], "snapshot");
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/8/ws", Some(&app.trolley(8)))
+        .await
+        .unwrap();
+    let start = fleet(&app).trolley(8).await.unwrap().pose;
+    ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0}))
+        .await;
+    // Silent from now on: told to stop, and the dashboard raises it.
+    assert_eq!(ws.next_of("stop").await, json!({"type": "stop"}));
+    let alert = dash.next_of("alert").await;
+    assert_eq!(
+        alert,
+        json!({"type": "alert", "trolley": 8, "kind": "stale_pose"})
+    );
+    assert!(fleet(&app).trolley(8).await.unwrap().stopped);
+    // A fresh pose: moving again.
+    ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0}))
+        .await;
+    assert_eq!(ws.next_of("resume").await, json!({"type": "resume"}));
+    let alert = dash.next_of("alert").await;
+    assert_eq!(
+        alert,
+        json!({"type": "alert", "trolley": 8, "kind": "pose_recovered"})
+    );
+}
+
+on_both!(a_dashboard_that_never_reads_does_not_delay_a_trolleys_waypoints);
+
+async fn a_dashboard_that_never_reads_does_not_delay_a_trolleys_waypoints(app: TestApp) {
+    let app = restart_with(
+        app,
+        &[("TILLWAY_SIM_SPEED", "2"), ("TILLWAY_TICK_MS", "50")],
+    )
+    .await;
+    // A dashboard with a tiny receive window that never reads: the server's writes to it block.
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    sock.set_recv_buffer_size(1024).unwrap();
+    let stream = sock.connect(app.addr).await.unwrap();
+    let mut req = format!("ws://{}/api/v1/dashboard/ws", app.addr)
+        .into_client_request()
+        .unwrap();
+    req.headers_mut().insert(
+        "authorization",
+        format!("Bearer {}", app.cashier()).parse().unwrap(),
+    );
+    let (stuck, _) = tokio_tungstenite::client_async(req, stream).await.unwrap();
+    // A working dashboard too: it keeps up.
+    let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    assert_eq!(dash.next().await["type"], "snapshot");
+    // Ten server-driven trolleys fill the event stream, trolley 11 follows its waypoints.
+    for n in 1..=10 {
+        checkout(&app, n).await;
+    }
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/11/ws", Some(&app.trolley(11)))
+        .await
+        .unwrap();
+    let start = fleet(&app).trolley(11).await.unwrap().pose;
+    ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0}))
+        .await;
+    checkout(&app, 11).await;
+    let mut arrivals = Vec::new();
+    let mut at = [f64::from(start.x), f64::from(start.y)];
+    let until = Instant::now() + Duration::from_secs(8);
+    while Instant::now() < until {
+        let m = ws.next().await;
+        if m["type"] == "waypoint" {
+            arrivals.push(Instant::now());
+            at = [m["x"].as_f64().unwrap(), m["y"].as_f64().unwrap()];
+        }
+        ws.send(json!({"type": "pose", "x": at[0], "y": at[1], "heading_rad": 0.0}))
+            .await;
+        // Keep the good dashboard read (its messages are checked on the way).
+        while let Ok(Ok(_)) = timeout(Duration::from_millis(1), dash.recv()).await {}
+    }
+    let gaps: Vec<Duration> = arrivals.windows(2).map(|w| w[1] - w[0]).collect();
+    let worst = gaps.iter().max().copied().unwrap_or_default();
+    // 8 s at 20 Hz is 160 ticks; a generous floor for a busy machine.
+    assert!(
+        arrivals.len() >= 40,
+        "only {} waypoints in 8 s",
+        arrivals.len()
+    );
+    assert!(
+        worst < Duration::from_secs(2),
+        "a waypoint gap of {worst:?}"
+    );
+    drop(stuck);
 }
