@@ -24,6 +24,7 @@ tags:
   - name: bills
   - name: planner
   - name: map
+  - name: cashier
 
 paths:
   /api/v1/health:
@@ -594,6 +595,95 @@ paths:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+  # -- cashier dashboard (issue 5): audit, bill log, cashier voids --
+  /api/v1/trolleys/{n}/audit:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    get:
+      tags: [cashier]
+      summary: What the cashier should check on this trolley's current bill.
+      description: |
+        Decided from the bill by the rules of `TILLWAY_AUDIT_RULES` (README): `ready`,
+        `partial` (check `items` items) or `age_check` (check the customer's ID, `min_age`, and
+        `items` items besides). `reasons` says why; it is empty exactly when `ready`. A trolley
+        with nothing scanned is `ready` with `bill_id` null.
+      operationId: getAudit
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The audit.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Audit" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/trolleys/{n}/bill/log:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    get:
+      tags: [cashier]
+      summary: The scan and void log of this trolley's current bill.
+      description: |
+        Every committed entry of the current (unpaid) bill in order: scans with their code,
+        product and amount, customer voids, checkout, cashier voids and reopens with their
+        reason, arrival at the till. No bill since the last payment: `bill_id` null, no entries.
+      operationId: getBillLog
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The log.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/BillLog" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/trolleys/{n}/bill/cashier-voids:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [cashier]
+      summary: A cashier takes one unit (or a weighed or labelled item) off a line, with a reason.
+      description: |
+        Only on a `submitted` or `at_till` bill (else 409). `line` is a line number of the
+        bill (not on it: 409). The reason (1–500 characters) is kept in the bill's `notes` and
+        log. Idempotent on `scan_id`: the same request again answers the first outcome; the
+        same `scan_id` for another line is 409.
+      operationId: cashierVoid
+      x-roles: [admin, cashier]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [scan_id, line, reason]
+              properties:
+                scan_id: { $ref: "#/components/schemas/ScanId" }
+                line: { type: integer, minimum: 0, maximum: 4294967295 }
+                reason: { type: string, minLength: 1, maxLength: 2000 }
+      responses:
+        "201":
+          description: Voided (or the first answer to this `scan_id`).
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/ScanResult" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  # -- end of the cashier dashboard block --
 
 components:
   securitySchemes:
@@ -961,6 +1051,54 @@ components:
         state: { $ref: "#/components/schemas/BillState" }
         total_minor: { type: integer, minimum: 0 }
         item_count: { type: integer, minimum: 0 }
+    # -- cashier dashboard (issue 5) --
+    Audit:
+      type: object
+      additionalProperties: false
+      required: [trolley, bill_id, decision, reasons, customer_voids, unknown_scans]
+      properties:
+        trolley: { type: integer }
+        bill_id: { type: [integer, "null"] }
+        decision: { type: string, enum: [ready, partial, age_check] }
+        items: { type: integer, minimum: 0, description: "Items to check (partial, age_check)." }
+        min_age: { type: integer, minimum: 0, maximum: 255, description: "The ID check's age (age_check)." }
+        reasons:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [rule, detail]
+            properties:
+              rule: { type: string, enum: [voids, unknown_scans, high_value, risk_item, min_age] }
+              line: { type: integer, minimum: 0 }
+              detail: { type: string }
+        customer_voids: { type: integer, minimum: 0 }
+        unknown_scans: { type: integer, minimum: 0 }
+    BillLog:
+      type: object
+      additionalProperties: false
+      required: [trolley, bill_id, entries]
+      properties:
+        trolley: { type: integer }
+        bill_id: { type: [integer, "null"] }
+        entries:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [seq, type]
+            properties:
+              seq: { type: integer, minimum: 0 }
+              type: { type: string, enum: [scan, void, submit, reopen, cashier_void, at_till, paid] }
+              scan_id: { $ref: "#/components/schemas/ScanId" }
+              code: { type: string, description: "The code as read, GTIN-14." }
+              name: { type: string }
+              quantity: { type: integer, minimum: 1 }
+              weight_g: { type: integer, minimum: 1 }
+              price_minor: { type: integer, minimum: 0 }
+              line: { type: integer, minimum: 0 }
+              reason: { type: string }
+    # -- end of the cashier dashboard block --
   responses:
     BadRequest:
       description: Malformed request (JSON syntax, path or query parameters).

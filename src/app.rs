@@ -14,6 +14,7 @@ use tokio_util::task::TaskTracker;
 
 use crate::config::Config;
 use crate::db::{Db, PoolSettings};
+use crate::runtime::audit::Audits;
 use crate::runtime::bills::Bills;
 use crate::runtime::catalogue::Catalogue;
 use crate::runtime::devices::Devices;
@@ -95,7 +96,14 @@ impl Application {
         )
         .await
         .context("starting the living store")?;
+        let audits = Audits::start(
+            config.audit_rules.clone(),
+            &events,
+            shutdown.clone(),
+            &tasks,
+        );
         let state = AppState {
+            audits,
             config: Arc::new(config),
             db,
             devices,

@@ -73,6 +73,9 @@ pub struct Config {
     /// `domain::gtin::LabelLayout`), or `none`; default: prefixes 02 and 20–24 as documented
     /// in `domain::gtin::LabelLayouts`.
     pub label_layouts: LabelLayouts,
+    /// `TILLWAY_AUDIT_RULES`: the till audit's rules as JSON (see `domain::audit`; missing
+    /// fields take their defaults).
+    pub audit_rules: crate::domain::audit::AuditRules,
 }
 
 impl Config {
@@ -112,6 +115,16 @@ impl Config {
                 reason: e.to_string(),
             })?,
         };
+        let audit_rules = match get("TILLWAY_AUDIT_RULES").as_deref().map(str::trim) {
+            None | Some("") => crate::domain::audit::AuditRules::default(),
+            Some(json) => {
+                crate::domain::audit::AuditRules::from_json(json).map_err(|e| ConfigError {
+                    key: "TILLWAY_AUDIT_RULES",
+                    value: json.to_owned(),
+                    reason: e.to_string(),
+                })?
+            }
+        };
         let cfg = Self {
             bind: parse(
                 &get,
@@ -147,6 +160,7 @@ impl Config {
             currency,
             demo_products: parse(&get, "TILLWAY_DEMO_PRODUCTS", 0)?,
             label_layouts,
+            audit_rules,
         };
         positive(
             "TILLWAY_DB_MAX_CONNECTIONS",
@@ -322,6 +336,17 @@ mod tests {
         assert_eq!(e.key, "TILLWAY_LABEL_LAYOUTS");
         let e = with(&[("TILLWAY_CURRENCY", "euro")]).err().unwrap();
         assert_eq!(e.key, "TILLWAY_CURRENCY");
+    }
+
+    #[test]
+    fn audit_rules_are_read_and_checked() {
+        let c = with(&[("TILLWAY_AUDIT_RULES", r#"{"sample_items":5}"#)]).unwrap();
+        assert_eq!(c.audit_rules.sample_items, 5);
+        assert_eq!(c.audit_rules.voids_from, 1);
+        let e = with(&[("TILLWAY_AUDIT_RULES", r#"{"risk_prefixes":["x"]}"#)])
+            .err()
+            .unwrap();
+        assert_eq!(e.key, "TILLWAY_AUDIT_RULES");
     }
 
     #[test]

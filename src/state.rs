@@ -9,6 +9,7 @@ use tokio_util::task::TaskTracker;
 
 use crate::config::Config;
 use crate::db::Db;
+use crate::runtime::audit::Audits;
 use crate::runtime::bills::Bills;
 use crate::runtime::catalogue::Catalogue;
 use crate::runtime::devices::Devices;
@@ -39,6 +40,8 @@ pub struct AppState {
     pub live: Live,
     /// The planner as a service, bounded in concurrency.
     pub simulations: Simulations,
+    /// The till audit's rules and unknown-scan counts.
+    pub audits: Audits,
     /// Prometheus counters.
     pub metrics: Metrics,
     /// Cancelled when shutdown begins; long-lived tasks watch it.

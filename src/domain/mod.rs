@@ -16,6 +16,8 @@
 //! * [`trip`] — the trip state machine of one trolley use ([`trip::Trip`], [`trip::TripEvent`]).
 //! * [`till_queue`] — [`till_queue::TillQueues`]: FIFO per till, lane slots, the 2 m entry rule,
 //!   open/close with redistribution, and the till choice by earliest estimated finish.
+//! * [`audit`] — [`audit::decide`]: what the cashier checks (ready, partial, age check) by
+//!   configurable [`audit::AuditRules`].
 //! * [`import`] — [`import::parse_products`]: a product CSV, all rows or every bad row.
 //!
 //! # The scan path, as a handler uses it
@@ -28,6 +30,7 @@
 //!    says 409 or 422. `apply` changes the in-memory bill at once: if the log write can fail,
 //!    apply to a clone and keep it only after the commit (or rebuild with `Bill::from_log`).
 
+pub mod audit;
 pub mod bill;
 pub mod demo;
 pub mod gtin;

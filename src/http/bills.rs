@@ -83,8 +83,12 @@ async fn scan(
     let n = access.trolley;
     let id = scan_id(body.scan_id)?;
     let item = find(&st, &body.code);
-    let answer = st.bills.scan(n, id, item, body.quantity).await?;
-    Ok((StatusCode::CREATED, Json(answer)))
+    let answer = st.bills.scan(n, id, item, body.quantity).await;
+    if let Err(ApiError::NotFound { .. }) = &answer {
+        // An unknown code: the till audit counts these (see runtime::audit).
+        st.audits.unknown_scan(n);
+    }
+    Ok((StatusCode::CREATED, Json(answer?)))
 }
 
 async fn void(

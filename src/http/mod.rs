@@ -6,6 +6,7 @@
 
 pub mod auth;
 pub mod bills;
+pub mod cashier;
 pub mod codes;
 pub mod devices;
 pub mod extract;
@@ -60,6 +61,7 @@ pub fn router(state: AppState) -> Router {
         .merge(bills::router())
         .merge(simulations::router())
         .merge(map::router())
+        .merge(cashier::router())
         .fallback_service(ServeDir::new(static_dir()))
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(

@@ -61,6 +61,11 @@ pub struct ScanAnswer {
 }
 
 impl ScanAnswer {
+    /// The answer for `scan_id` after an event with outcome `o` (a cashier void's too).
+    pub fn from_outcome(scan_id: ScanId, o: Outcome) -> Self {
+        Self::new(scan_id, o)
+    }
+
     fn new(scan_id: ScanId, o: Outcome) -> Self {
         Self {
             scan_id,

@@ -5,6 +5,7 @@
 mod helpers;
 
 mod bills;
+mod cashier;
 mod codes;
 mod contract;
 mod devices;

@@ -1,0 +1,254 @@
+//! The till audit as the service runs it: the rules from the config, the count of unknown-code
+//! scans per trolley (the bill log does not hold refused scans), and the reading of a bill's log
+//! for the dashboard (scans and voids with their ids, cashier actions with their reasons).
+//!
+//! The unknown-scan count lives in memory: it is cleared when the trolley's bill is paid (seen
+//! on the event hub) and lost on a restart (the audit then errs towards `ready`; the voids,
+//! which are in the log, still count). A retried unknown-code scan counts again.
+//!
+//! Rejected: logging refused scans into the bill log (the log is the bill's fold; a refused scan
+//! is not a bill event, and replay would have to skip it).
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use serde::Serialize;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+
+use crate::db::{self, Db};
+use crate::domain::audit::{Audit, AuditFacts, AuditRules, decide};
+use crate::domain::bill::{Amount, BillEvent, BillState};
+use crate::domain::money::Minor;
+use crate::error::ApiError;
+use crate::runtime::bills::Bills;
+use crate::runtime::events::{Event, EventHub};
+
+/// The handle. Cheap to clone.
+#[derive(Debug, Clone)]
+pub struct Audits {
+    rules: Arc<AuditRules>,
+    /// Trolley → unknown-code scans on its current bill. Short critical sections only.
+    unknown: Arc<Mutex<HashMap<i64, u32>>>,
+}
+
+/// A trolley's audit: the decision and its reasons, for its current bill.
+#[derive(Debug, Clone, Serialize)]
+pub struct AuditAnswer {
+    /// The trolley.
+    pub trolley: i64,
+    /// The bill audited (`None`: nothing scanned).
+    pub bill_id: Option<i64>,
+    /// The decision and reasons.
+    #[serde(flatten)]
+    pub audit: Audit,
+    /// Customer voids in the bill's log.
+    pub customer_voids: u32,
+    /// Unknown-code scans refused on this bill.
+    pub unknown_scans: u32,
+}
+
+/// One entry of a bill's log as the dashboard shows it.
+#[derive(Debug, Clone, Serialize)]
+pub struct LogEntry {
+    /// Position in the log (0-based).
+    pub seq: usize,
+    /// `scan`, `void`, `submit`, `reopen`, `cashier_void`, `at_till`, `paid`.
+    #[serde(rename = "type")]
+    pub kind: &'static str,
+    /// The request's idempotency key (scans and voids).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scan_id: Option<String>,
+    /// The code as read (scans and customer voids).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub code: Option<String>,
+    /// The product's name (scans).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Units scanned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quantity: Option<u32>,
+    /// Weight scanned \[g\].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub weight_g: Option<u32>,
+    /// Price printed on a label [minor units].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub price_minor: Option<Minor>,
+    /// The line a cashier void took from.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub line: Option<u32>,
+    /// A cashier's reason.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+/// The log of a trolley's current bill.
+#[derive(Debug, Clone, Serialize)]
+pub struct BillLog {
+    /// The trolley.
+    pub trolley: i64,
+    /// The bill (`None`: nothing scanned since the last payment).
+    pub bill_id: Option<i64>,
+    /// The entries in order.
+    pub entries: Vec<LogEntry>,
+}
+
+impl LogEntry {
+    fn new(seq: usize, e: &BillEvent) -> Self {
+        let mut entry = LogEntry {
+            seq,
+            kind: "",
+            scan_id: None,
+            code: None,
+            name: None,
+            quantity: None,
+            weight_g: None,
+            price_minor: None,
+            line: None,
+            reason: None,
+        };
+        match e {
+            BillEvent::Scan(s) => {
+                entry.kind = "scan";
+                entry.scan_id = Some(s.scan_id.to_string());
+                entry.code = Some(s.code.to_string());
+                entry.name = Some(s.product.name.clone());
+                match s.amount {
+                    Amount::Quantity(q) => entry.quantity = Some(q),
+                    Amount::WeightG(g) => entry.weight_g = Some(g),
+                    Amount::EmbeddedPrice(p) => entry.price_minor = Some(p),
+                }
+            }
+            BillEvent::Void(v) => {
+                entry.kind = "void";
+                entry.scan_id = Some(v.scan_id.to_string());
+                entry.code = Some(v.code.to_string());
+            }
+            BillEvent::Submit => entry.kind = "submit",
+            BillEvent::Reopen { reason } => {
+                entry.kind = "reopen";
+                entry.reason = Some(reason.clone());
+            }
+            BillEvent::CashierVoid {
+                scan_id,
+                line,
+                reason,
+            } => {
+                entry.kind = "cashier_void";
+                entry.scan_id = Some(scan_id.to_string());
+                entry.line = Some(*line);
+                entry.reason = Some(reason.clone());
+            }
+            BillEvent::AtTill => entry.kind = "at_till",
+            BillEvent::Paid { .. } => entry.kind = "paid",
+        }
+        entry
+    }
+}
+
+impl Audits {
+    /// Starts following the event hub (a paid bill clears its trolley's unknown scans).
+    pub fn start(
+        rules: AuditRules,
+        events: &EventHub,
+        shutdown: CancellationToken,
+        tasks: &TaskTracker,
+    ) -> Self {
+        let audits = Self {
+            rules: Arc::new(rules),
+            unknown: Arc::default(),
+        };
+        let mut rx = events.subscribe();
+        let follower = audits.clone();
+        tasks.spawn(async move {
+            loop {
+                let ev = tokio::select! {
+                    () = shutdown.cancelled() => return,
+                    ev = rx.recv() => ev,
+                };
+                match ev {
+                    Ok(Event::Bill {
+                        trolley,
+                        state: BillState::Paid,
+                        ..
+                    }) => follower.clear(trolley),
+                    Ok(_) => {}
+                    // Missed events: a stale count only makes an audit stricter; keep going.
+                    Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => return,
+                }
+            }
+        });
+        audits
+    }
+
+    /// The rules in force.
+    pub fn rules(&self) -> &AuditRules {
+        &self.rules
+    }
+
+    /// Counts a scan refused for an unknown code on `trolley`'s bill.
+    pub fn unknown_scan(&self, trolley: i64) {
+        let mut map = self.unknown.lock().unwrap_or_else(|p| p.into_inner());
+        *map.entry(trolley).or_default() += 1;
+    }
+
+    fn unknown_scans(&self, trolley: i64) -> u32 {
+        let map = self.unknown.lock().unwrap_or_else(|p| p.into_inner());
+        map.get(&trolley).copied().unwrap_or(0)
+    }
+
+    fn clear(&self, trolley: i64) {
+        let mut map = self.unknown.lock().unwrap_or_else(|p| p.into_inner());
+        map.remove(&trolley);
+    }
+
+    /// The log of `trolley`'s current (unpaid) bill.
+    pub async fn log(&self, db: &Db, trolley: i64) -> Result<BillLog, ApiError> {
+        let Some((row, events)) = db::bills::current(db, trolley).await? else {
+            return Ok(BillLog {
+                trolley,
+                bill_id: None,
+                entries: Vec::new(),
+            });
+        };
+        let mut entries = Vec::with_capacity(events.len());
+        for (seq, text) in events.iter().enumerate() {
+            let e: BillEvent = serde_json::from_str(text).map_err(|e| {
+                ApiError::Internal(anyhow::anyhow!(
+                    "bill {}: unreadable log entry: {e}",
+                    row.id
+                ))
+            })?;
+            entries.push(LogEntry::new(seq, &e));
+        }
+        Ok(BillLog {
+            trolley,
+            bill_id: Some(row.id),
+            entries,
+        })
+    }
+
+    /// The audit of `trolley`'s current bill.
+    pub async fn audit(
+        &self,
+        db: &Db,
+        bills: &Bills,
+        trolley: i64,
+    ) -> Result<AuditAnswer, ApiError> {
+        let bill = bills.get(trolley).await?;
+        let log = self.log(db, trolley).await?;
+        let customer_voids = log.entries.iter().filter(|e| e.kind == "void").count();
+        let facts = AuditFacts {
+            customer_voids: u32::try_from(customer_voids).unwrap_or(u32::MAX),
+            unknown_scans: self.unknown_scans(trolley),
+        };
+        Ok(AuditAnswer {
+            trolley,
+            bill_id: bill.id,
+            audit: decide(&self.rules, &bill.view.lines, facts),
+            customer_voids: facts.customer_voids,
+            unknown_scans: facts.unknown_scans,
+        })
+    }
+}
