@@ -1,0 +1,198 @@
+// The live store map in SVG, drawn from GET /api/v1/map: fixtures, tills with their queue
+// lanes, places, trolleys (number, phase colour, heading), each moving trolley's path ahead,
+// and people. Pan by dragging, zoom with the wheel or the buttons. Store frame: x east, y north,
+// metres; SVG y grows down, so y is flipped once here (sy = ymax − y).
+
+const NS = 'http://www.w3.org/2000/svg';
+const MOVING = new Set(['to_queue', 'queued', 'to_till', 'to_pickup', 'released']);
+
+function svg(tag, attrs = {}, text) {
+  const e = document.createElementNS(NS, tag);
+  for (const [k, v] of Object.entries(attrs)) if (v != null) e.setAttribute(k, v);
+  if (text != null) e.textContent = text;
+  return e;
+}
+
+export class StoreMapView {
+  constructor(container, onPick) {
+    this.container = container;
+    this.onPick = onPick;
+    this.trolleys = new Map(); // number → { g, path }
+    this.root = svg('svg', { class: 'store-map', role: 'img', 'aria-label': 'Store map' });
+    container.replaceChildren(this.root);
+    this.layers = {};
+    for (const name of ['floor', 'fixtures', 'places', 'paths', 'people', 'trolleys']) {
+      this.layers[name] = svg('g', { class: `layer-${name}` });
+      this.root.append(this.layers[name]);
+    }
+    this.installPanZoom();
+  }
+
+  p(x, y) {
+    return [x, this.ymax - y];
+  }
+
+  points(list) {
+    return list.map(([x, y]) => this.p(x, y).map((v) => v.toFixed(2)).join(',')).join(' ');
+  }
+
+  setMap(map) {
+    this.map = map;
+    const [[x0, y0], [x1, y1]] = map.bounds;
+    this.ymax = y1;
+    this.home = [x0 - 1, 0 - 1, x1 - x0 + 2, y1 - y0 + 2];
+    this.view = [...this.home];
+    this.applyView();
+    const { floor, fixtures, places } = this.layers;
+    floor.replaceChildren(svg('rect', {
+      class: 'floor', x: x0, y: this.ymax - y1, width: x1 - x0, height: y1 - y0, rx: 0.4,
+    }));
+    fixtures.replaceChildren();
+    for (const f of map.fixtures) {
+      const cls = `fixture fixture-${f.kind}`;
+      if (f.polygon) fixtures.append(svg('polygon', { class: cls, points: this.points(f.polygon) }));
+      else if (f.circle || f.center) {
+        const c = f.circle ? f.circle.center : f.center;
+        const r = f.circle ? f.circle.radius : f.radius;
+        const [cx, cy] = this.p(c[0], c[1]);
+        fixtures.append(svg('circle', { class: cls, cx, cy, r }));
+      }
+    }
+    places.replaceChildren();
+    for (const [i, t] of map.tills.entries()) {
+      if (t.queue_slots.length) {
+        places.append(svg('polyline', { class: 'lane', points: this.points([t.stop, ...t.queue_slots]) }));
+        for (const s of t.queue_slots) {
+          const [cx, cy] = this.p(s[0], s[1]);
+          places.append(svg('circle', { class: 'slot', cx, cy, r: 0.18 }));
+        }
+      }
+      const [sx, sy] = this.p(t.stop[0], t.stop[1]);
+      places.append(svg('rect', { class: 'till-stop', x: sx - 0.5, y: sy - 0.5, width: 1, height: 1, rx: 0.2 }));
+      places.append(svg('text', { class: 'map-label', x: sx, y: sy - 1.1, 'data-till': i + 1 }, t.name));
+    }
+    const names = { pickup_bay: 'Pickup', trolley_bay: 'Trolley bay', rest_area: 'Rest area' };
+    for (const pl of map.places) {
+      const [cx, cy] = this.p(pl.center[0], pl.center[1]);
+      places.append(svg('circle', { class: `place place-${pl.kind}`, cx, cy, r: pl.radius_m }));
+      places.append(svg('text', { class: 'map-label', x: cx, y: cy + 0.3 }, names[pl.kind] || pl.id));
+    }
+  }
+
+  /** Draws or moves trolley `t` (a TrolleyView-like object). */
+  setTrolley(t) {
+    let entry = this.trolleys.get(t.number);
+    if (!entry) {
+      const g = svg('g', { class: 'trolley', 'data-number': t.number, tabindex: 0, role: 'button',
+        'aria-label': `Trolley ${t.number}` });
+      g.append(svg('circle', { class: 'body', r: 0.55 }));
+      g.append(svg('line', { class: 'heading', x1: 0, y1: 0, x2: 0.85, y2: 0 }));
+      g.append(svg('text', { class: 'number', y: 0.22 }, String(t.number)));
+      g.addEventListener('click', () => this.onPick(t.number));
+      g.addEventListener('keydown', (e) => { if (e.key === 'Enter') this.onPick(t.number); });
+      const path = svg('polyline', { class: 'path', 'data-number': t.number });
+      this.layers.paths.append(path);
+      this.layers.trolleys.append(g);
+      entry = { g, path, pathPoints: [] };
+      this.trolleys.set(t.number, entry);
+    }
+    const pose = t.pose || { x: 0, y: 0, heading_rad: 0 };
+    const [x, y] = this.p(pose.x, pose.y);
+    const deg = (-(pose.heading_rad || 0) * 180) / Math.PI;
+    entry.g.setAttribute('transform', `translate(${x.toFixed(2)} ${y.toFixed(2)})`);
+    entry.g.querySelector('.heading').setAttribute('transform', `rotate(${deg.toFixed(1)})`);
+    entry.g.setAttribute('class', `trolley phase-${t.phase || 'free'}${t.stopped ? ' stopped' : ''}`);
+    if (t.path) entry.pathPoints = t.path;
+    this.drawPath(entry, t);
+  }
+
+  setPath(number, points) {
+    const entry = this.trolleys.get(number);
+    if (!entry) return;
+    entry.pathPoints = points || [];
+    this.drawPath(entry, null);
+  }
+
+  drawPath(entry, t) {
+    const phase = t ? t.phase : entry.g.getAttribute('class').match(/phase-(\S+)/)?.[1];
+    const pts = entry.pathPoints;
+    if (!pts.length || !MOVING.has(phase)) {
+      entry.path.setAttribute('points', '');
+      return;
+    }
+    const t0 = entry.g.getAttribute('transform').match(/translate\(([-\d.]+) ([-\d.]+)\)/);
+    const here = t0 ? `${t0[1]},${t0[2]} ` : '';
+    entry.path.setAttribute('points', here + this.points(pts));
+  }
+
+  setPeople(people) {
+    const layer = this.layers.people;
+    layer.replaceChildren();
+    for (const pr of people || []) {
+      const x = pr.x ?? pr[0]?.[0] ?? pr.position?.[0];
+      const y = pr.y ?? pr[0]?.[1] ?? pr.position?.[1];
+      if (x == null || y == null) continue;
+      const [cx, cy] = this.p(x, y);
+      layer.append(svg('circle', { class: 'person', cx, cy, r: pr.radius_m || 0.3 }));
+    }
+  }
+
+  highlight(number) {
+    for (const [n, e] of this.trolleys) e.g.classList.toggle('selected', n === number);
+  }
+
+  // ---- pan and zoom (viewBox) ----
+  applyView() {
+    this.root.setAttribute('viewBox', this.view.map((v) => v.toFixed(3)).join(' '));
+  }
+
+  zoom(factor, cx, cy) {
+    const [x, y, w, h] = this.view;
+    const nw = Math.min(Math.max(w * factor, 6), this.home[2] * 2);
+    const k = nw / w;
+    const px = cx ?? x + w / 2;
+    const py = cy ?? y + h / 2;
+    this.view = [px - (px - x) * k, py - (py - y) * k, w * k, h * k];
+    this.applyView();
+  }
+
+  reset() {
+    this.view = [...this.home];
+    this.applyView();
+  }
+
+  toStore(clientX, clientY) {
+    const r = this.root.getBoundingClientRect();
+    const [x, y, w, h] = this.view;
+    // preserveAspectRatio xMidYMid meet: one scale, centred.
+    const s = Math.min(r.width / w, r.height / h);
+    const ox = (r.width - w * s) / 2;
+    const oy = (r.height - h * s) / 2;
+    return [x + (clientX - r.left - ox) / s, y + (clientY - r.top - oy) / s, s];
+  }
+
+  installPanZoom() {
+    this.root.addEventListener('wheel', (e) => {
+      e.preventDefault();
+      const [px, py] = this.toStore(e.clientX, e.clientY);
+      this.zoom(e.deltaY > 0 ? 1.15 : 1 / 1.15, px, py);
+    }, { passive: false });
+    let drag = null;
+    this.root.addEventListener('pointerdown', (e) => {
+      if (e.target.closest('.trolley')) return;
+      drag = { x: e.clientX, y: e.clientY, view: [...this.view], s: this.toStore(e.clientX, e.clientY)[2] };
+      this.root.setPointerCapture(e.pointerId);
+      this.root.classList.add('panning');
+    });
+    this.root.addEventListener('pointermove', (e) => {
+      if (!drag) return;
+      const dx = (e.clientX - drag.x) / drag.s;
+      const dy = (e.clientY - drag.y) / drag.s;
+      this.view = [drag.view[0] - dx, drag.view[1] - dy, drag.view[2], drag.view[3]];
+      this.applyView();
+    });
+    const end = () => { drag = null; this.root.classList.remove('panning'); };
+    this.root.addEventListener('pointerup', end);
+    this.root.addEventListener('pointercancel', end);
+  }
+}
