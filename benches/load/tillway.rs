@@ -129,7 +129,7 @@ async fn commit_counters(addr: SocketAddr) -> Option<(f64, f64)> {
 struct Target {
     addr: SocketAddr,
     codes: Vec<String>,
-    scanners: Vec<Scanner>,
+    admin: String,
 }
 
 async fn start(
@@ -160,18 +160,11 @@ async fn start(
         .context("waiting for GET /api/v1/health")?;
     let creds = setup::read_credentials(server.dir.path()).await?;
     let codes = setup::import_catalogue(server.addr, &creds.admin, opts.products).await?;
-    let scanners = setup::create_scanners(
-        server.addr,
-        &creds.admin,
-        opts.first_trolley,
-        opts.connections as u32,
-    )
-    .await?;
     server.check_alive()?;
     let target = Target {
         addr: server.addr,
         codes,
-        scanners,
+        admin: creds.admin,
     };
     Ok((server, target))
 }
@@ -184,10 +177,14 @@ async fn drive_workload(
     run: usize,
 ) -> anyhow::Result<(Vec<RouteResult>, Option<CpuUse>)> {
     eprintln!("load: {which:?}");
+    // Each mode gets trolleys (and so bills) of its own: a mode after `scans` must not find
+    // its bills already full ("too many scans on this bill", 409, on a fast server).
+    let count = opts.connections as u32;
+    let first = opts.first_trolley + run as u32 * count;
+    let scanners: Vec<Scanner> = setup::create_scanners(t.addr, &t.admin, first, count).await?;
     let routes: Vec<String> = which.routes().into_iter().map(|(r, _)| r).collect();
     let names: Vec<&str> = routes.iter().map(String::as_str).collect();
-    let workloads = t
-        .scanners
+    let workloads = scanners
         .iter()
         .enumerate()
         .map(|(i, scanner)| workload(opts, which, t, scanner, (run * 1000 + i) as u64))
