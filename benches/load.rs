@@ -4,6 +4,7 @@
 //! cargo build --release && cargo bench --bench load -- all
 //! cargo bench --bench load -- codes|scans|mix [--backend sqlite|postgres]
 //! cargo bench --bench load -- ceiling-http|ceiling-sqlite|ceiling-postgres
+//! cargo bench --bench load -- ws [--trolleys 200 --dashboards 20]
 //!   options: --duration 10 --warmup 2 --connections 64 --products 100000 --basket 40
 //!            --server target/release/tillway --postgres postgres://postgres@127.0.0.1:5432
 //! ```
@@ -29,6 +30,8 @@ mod server;
 mod setup;
 #[path = "load/tillway.rs"]
 mod tillway;
+#[path = "load/ws.rs"]
+mod ws;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -83,6 +86,12 @@ pub struct Opts {
         default_value = "postgres://postgres@127.0.0.1:5432"
     )]
     postgres: String,
+    /// Trolley WebSocket clients of the `ws` mode.
+    #[arg(long, global = true, default_value_t = 200)]
+    trolleys: u32,
+    /// Dashboard WebSocket clients of the `ws` mode.
+    #[arg(long, global = true, default_value_t = 20)]
+    dashboards: usize,
     /// `cargo bench` appends this; ignored.
     #[arg(long, global = true, hide = true)]
     bench: bool,
@@ -132,6 +141,8 @@ enum Mode {
     CeilingPostgres,
     /// Everything, on SQLite and then PostgreSQL, in one table.
     All,
+    /// WebSockets: waypoint latency to the trolley sockets and dashboard fan-out (SQLite).
+    Ws,
 }
 
 fn main() -> ExitCode {
@@ -200,6 +211,7 @@ async fn run(mode: Mode, opts: Opts) -> anyhow::Result<()> {
         opts.connections, opts.warmup, opts.duration
     );
     match mode {
+        Mode::Ws => return ws::run(&opts).await,
         Mode::CeilingHttp => table.ceiling_http(ceiling::http(timing, opts.connections).await),
         Mode::CeilingSqlite => {
             let dir = tempfile::Builder::new().prefix("tillway-load-").tempdir()?;
@@ -274,7 +286,11 @@ fn loadavg() -> String {
 
 fn selfcheck() -> anyhow::Result<()> {
     type Check = fn() -> Result<(), String>;
-    let checks: [(&str, Check); 2] = [("client", client::selfcheck), ("setup", setup::selfcheck)];
+    let checks: [(&str, Check); 3] = [
+        ("client", client::selfcheck),
+        ("setup", setup::selfcheck),
+        ("ws", ws::selfcheck),
+    ];
     let mut failed = 0;
     for (name, check) in checks {
         if let Err(e) = check() {
