@@ -109,7 +109,15 @@ impl MapState {
         let spacing = cfg.spot_spacing_m.max(2.0 * map.trolley_radius_m + 0.1);
         let mut taken: Vec<Point2<Real>> = Vec::new();
         let spots = |center: Point2<Real>, n: usize, taken: &mut Vec<Point2<Real>>| {
-            let out = spots_near(&world, center, n, spacing, &allowed, taken);
+            let out = spots_near(&world, center, n, spacing, &allowed, taken, false);
+            taken.extend(out.iter().copied());
+            out
+        };
+        // Parking lots (pickup and trolley bay) in rows with a free lane between every two, so
+        // every parked trolley can drive out: on a full grid the first trolleys parked are
+        // boxed in by the later ones and never leave.
+        let lots = |center: Point2<Real>, n: usize, taken: &mut Vec<Point2<Real>>| {
+            let out = spots_near(&world, center, n, spacing, &allowed, taken, true);
             taken.extend(out.iter().copied());
             out
         };
@@ -120,12 +128,12 @@ impl MapState {
                 .map_or(fallback, |p| pt(p.center))
         };
         let mid = Point2::from((prepared.min.coords + prepared.max.coords) * 0.5);
-        let pickup = spots(
+        let pickup = lots(
             place(PlaceKind::PickupBay, mid),
             SPOTS_PER_PLACE,
             &mut taken,
         );
-        let bay = spots(
+        let bay = lots(
             place(PlaceKind::TrolleyBay, prepared.min + Vector2::new(2.0, 2.0)),
             SPOTS_PER_PLACE,
             &mut taken,
@@ -197,7 +205,8 @@ impl MapState {
 }
 
 /// Up to `n` free spots on a grid of `spacing` around `center`, nearest first, at least
-/// `spacing` from the spots in `taken`.
+/// `spacing` from the spots in `taken`; with `lanes`, only every other row (the rows between
+/// stay free to drive along).
 fn spots_near(
     world: &StaticWorld,
     center: Point2<Real>,
@@ -205,11 +214,15 @@ fn spots_near(
     spacing: Real,
     allowed: &impl Fn(Point2<Real>) -> bool,
     taken: &[Point2<Real>],
+    lanes: bool,
 ) -> Vec<Point2<Real>> {
     let mut cand = Vec::new();
     let k = 12i32;
     for i in -k..=k {
         for j in -k..=k {
+            if lanes && j % 2 != 0 {
+                continue;
+            }
             let p = center + Vector2::new(i as Real, j as Real) * spacing;
             if allowed(p) && taken.iter().all(|q| (p - q).norm() >= spacing - 1e-3) {
                 cand.push(p);
