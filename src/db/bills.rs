@@ -27,6 +27,8 @@ pub struct EventRow {
     pub kind: &'static str,
     /// Its idempotency key, when it has one.
     pub scan_id: Option<String>,
+    /// A payment's idempotency key (unique over every bill; migration 0005).
+    pub payment_id: Option<String>,
     /// `domain::bill::BillEvent` as JSON.
     pub event: String,
 }
@@ -62,7 +64,7 @@ const INSERT_BILL: &str = "insert into bill (id, trolley, state, currency, opene
      values ($1, $2, $3, $4, $5, $5)";
 const UPDATE_STATE: &str = "update bill set state = $2, updated_ms = $3 where id = $1";
 
-/// Rows per multi-row event insert (6 binds each).
+/// Rows per multi-row event insert (7 binds each).
 const CHUNK: usize = 400;
 
 /// The highest bill id so far (0 when none).
@@ -127,21 +129,22 @@ pub async fn commit_batch(
     }
     for chunk in events.chunks(CHUNK) {
         let mut sql = String::from(
-            "insert into bill_event (bill_id, seq, kind, scan_id, event, created_ms) values ",
+            "insert into bill_event (bill_id, seq, kind, scan_id, payment_id, event, created_ms) values ",
         );
         for i in 0..chunk.len() {
-            let b = i * 6;
+            let b = i * 7;
             if i > 0 {
                 sql.push(',');
             }
             sql.push_str(&format!(
-                "(${},${},${},${},${},${})",
+                "(${},${},${},${},${},${},${})",
                 b + 1,
                 b + 2,
                 b + 3,
                 b + 4,
                 b + 5,
-                b + 6
+                b + 6,
+                b + 7
             ));
         }
         // Only placeholders are generated; every value is bound.
@@ -152,6 +155,7 @@ pub async fn commit_batch(
                 .bind(e.seq)
                 .bind(e.kind)
                 .bind(e.scan_id.clone())
+                .bind(e.payment_id.clone())
                 .bind(e.event.clone())
                 .bind(now_ms);
         }
@@ -168,4 +172,39 @@ pub async fn commit_batch(
         }
     }
     tx.commit().await
+}
+
+const BY_ID: &str = "select id, trolley, currency from bill where id = $1";
+const PAYMENT: &str = "select e.bill_id, b.trolley, e.event from bill_event e \
+     join bill b on b.id = e.bill_id where e.payment_id = $1";
+const LATEST_STATES: &str = "select b.trolley, b.id, b.state from bill b \
+     where b.id = (select max(c.id) from bill c where c.trolley = b.trolley)";
+
+/// A bill by id (paid or not) with its JSON events.
+pub async fn by_id(db: &Db, id: i64) -> Result<Option<(BillRow, Vec<String>)>, sqlx::Error> {
+    let Some(row): Option<BillRow> = sqlx::query_as(BY_ID)
+        .bind(id)
+        .fetch_optional(db.pool())
+        .await?
+    else {
+        return Ok(None);
+    };
+    let events: Vec<(String,)> = sqlx::query_as(EVENTS)
+        .bind(row.id)
+        .fetch_all(db.pool())
+        .await?;
+    Ok(Some((row, events.into_iter().map(|(e,)| e).collect())))
+}
+
+/// The `paid` log row of payment `payment_id`: (bill id, trolley, event JSON).
+pub async fn payment(db: &Db, payment_id: &str) -> Result<Option<(i64, i64, String)>, sqlx::Error> {
+    sqlx::query_as(PAYMENT)
+        .bind(payment_id)
+        .fetch_optional(db.pool())
+        .await
+}
+
+/// Every trolley's latest bill: (trolley, bill id, state).
+pub async fn latest_states(db: &Db) -> Result<Vec<(i64, i64, String)>, sqlx::Error> {
+    sqlx::query_as(LATEST_STATES).fetch_all(db.pool()).await
 }

@@ -9,6 +9,7 @@ pub mod devices;
 pub mod maps;
 pub mod products;
 pub mod stores;
+pub mod trips;
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 

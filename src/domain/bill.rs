@@ -199,6 +199,9 @@ pub enum BillError {
     /// A malformed payment id or method.
     #[error("payment_id and method must be 1 to 64 printable ASCII characters")]
     BadPayment,
+    /// Cash handed over is less than the amount.
+    #[error("tendered_minor is less than amount_minor")]
+    ShortTender,
     /// A sum left `i64` (cannot happen within the limits; kept so it is never a panic).
     #[error("amount out of range")]
     Overflow,
@@ -234,7 +237,7 @@ impl BillError {
             | TooManyLines
             | TooManyEvents => BillErrorKind::Conflict,
             Quantity(_) | NeedsWeight | LabelMismatch | NeedsLabel | LabelQuantity | Weight(_)
-            | Price | Inactive | Reason | BadScanId | BadPayment | Overflow => {
+            | Price | Inactive | Reason | BadScanId | BadPayment | ShortTender | Overflow => {
                 BillErrorKind::Invalid
             }
         }
@@ -488,6 +491,12 @@ pub enum BillEvent {
         amount_minor: Minor,
         /// Payment method, e.g. `card`, `cash` (1–64 printable ASCII).
         method: String,
+        /// The till that took it (absent in logs written before tills took payments).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        till: Option<u32>,
+        /// Cash handed over, at least `amount_minor` [minor units].
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        tendered_minor: Option<Minor>,
     },
 }
 
@@ -585,6 +594,15 @@ pub struct Payment {
     pub amount_minor: Minor,
     /// Payment method.
     pub method: String,
+    /// The till that took it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub till: Option<u32>,
+    /// Cash handed over [minor units].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tendered_minor: Option<Minor>,
+    /// Change given back: `tendered − amount` [minor units].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub change_minor: Option<Minor>,
 }
 
 /// What an accepted event did: the line it touched (as it is now; `None` when the line is gone
@@ -886,6 +904,8 @@ impl Bill {
                     payment_id,
                     amount_minor,
                     method,
+                    till,
+                    tendered_minor,
                 },
                 AtTill,
             ) => {
@@ -903,10 +923,18 @@ impl Bill {
                         given: *amount_minor,
                     });
                 }
+                let change_minor = match tendered_minor {
+                    Some(t) if t.0 < amount_minor.0 => return Err(BillError::ShortTender),
+                    Some(t) => Some(Minor(t.0 - amount_minor.0)),
+                    None => None,
+                };
                 self.payment = Some(Payment {
                     payment_id: payment_id.clone(),
                     amount_minor: *amount_minor,
                     method: method.clone(),
+                    till: *till,
+                    tendered_minor: *tendered_minor,
+                    change_minor,
                 });
                 self.state = Paid;
                 Ok((None, false))
@@ -1312,6 +1340,8 @@ mod tests {
             payment_id: "p1".into(),
             amount_minor: amount,
             method: "card".into(),
+            till: None,
+            tendered_minor: None,
         };
         assert_eq!(
             b.apply(&pay(Minor(1))),
@@ -1326,7 +1356,9 @@ mod tests {
             b.apply(&BillEvent::Paid {
                 payment_id: "p2".into(),
                 amount_minor: total,
-                method: "card".into()
+                method: "card".into(),
+                till: None,
+                tendered_minor: None,
             })
             .is_err()
         );

@@ -291,6 +291,23 @@ impl Bills {
     }
 }
 
+/// A bill by id as the database has it, also a paid (retired) one: the receipt. The writer
+/// answers only after its commit, so this never lags an acknowledged change.
+pub async fn stored(db: &Db, id: i64) -> Result<BillAnswer, ApiError> {
+    let (row, events) = db::bills::by_id(db, id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("bill", id))?;
+    let bill = replay(&row, &events)?;
+    let view = bill
+        .view()
+        .map_err(|_| ApiError::Internal(anyhow::anyhow!("bill sum overflow")))?;
+    Ok(BillAnswer {
+        id: Some(row.id),
+        trolley: row.trolley,
+        view,
+    })
+}
+
 fn replay(row: &BillRow, events: &[String]) -> anyhow::Result<Bill> {
     let currency = Currency::from_code(&row.currency)?;
     let parsed = events
@@ -355,6 +372,14 @@ fn event_kind(e: &BillEvent) -> (&'static str, Option<String>) {
         }
         BillEvent::AtTill => ("at_till", None),
         BillEvent::Paid { .. } => ("paid", None),
+    }
+}
+
+/// The payment id a log row is indexed by (`bill_event.payment_id`, unique).
+fn payment_key(e: &BillEvent) -> Option<String> {
+    match e {
+        BillEvent::Paid { payment_id, .. } => Some(payment_id.clone()),
+        _ => None,
     }
 }
 
@@ -460,6 +485,7 @@ impl Writer {
             seq: live.seq,
             kind,
             scan_id,
+            payment_id: payment_key(&event),
             event: json,
         });
         live.seq += 1;

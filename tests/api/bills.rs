@@ -510,6 +510,8 @@ async fn a_paid_bill_makes_way_for_a_new_one(app: TestApp) {
                 payment_id: "pay-1".into(),
                 amount_minor: Minor(total - 1),
                 method: "card".into(),
+                till: None,
+                tendered_minor: None,
             },
         )
         .await;
@@ -524,6 +526,8 @@ async fn a_paid_bill_makes_way_for_a_new_one(app: TestApp) {
                 payment_id: "pay-1".into(),
                 amount_minor: Minor(total),
                 method: "card".into(),
+                till: None,
+                tendered_minor: None,
             },
         )
         .await

@@ -214,7 +214,9 @@ impl Controller {
                         seq: 0,
                     },
                 );
-                self.record(trolley);
+                // No record for a new, free trolley: at a restart it would overwrite the
+                // saved trip before `restore` reads it back (the service loads first, but a
+                // crash between adding and restoring would lose every trip).
             }
             Cmd::Arrived { trolley, seq } => self.arrived(trolley, seq),
             Cmd::StartShopping(n, r) => {
