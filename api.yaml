@@ -24,6 +24,7 @@ tags:
   - name: bills
   - name: planner
   - name: map
+  - name: live
 
 paths:
   /api/v1/health:
@@ -93,6 +94,24 @@ paths:
               schema: { type: string }
 
   /api/v1/trolleys:
+    get:
+      tags: [live]
+      summary: Every trolley now (staff).
+      description: Phase, pose, till and queue place of every trolley; 409 while the store has no map.
+      operationId: listTrolleys
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The trolleys, by number.
+          content:
+            application/json:
+              schema:
+                type: array
+                items: { $ref: "#/components/schemas/TrolleyState" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     post:
       tags: [admin]
       summary: Add a trolley (admin).
@@ -595,6 +614,230 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
 
+  # --- The living store (engineer "live"): trolleys and tills now, payments, obstacles, receipts.
+  /api/v1/trolleys/{n}:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    get:
+      tags: [live]
+      summary: One trolley now (staff; its own scanner or trolley).
+      operationId: getTrolley
+      x-roles: [admin, cashier, scanner, trolley]
+      x-trolley-bound: true
+      responses:
+        "200":
+          description: The trolley.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/TrolleyState" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills:
+    get:
+      tags: [live]
+      summary: Every till with its queue (staff).
+      operationId: listTills
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The tills, by id.
+          content:
+            application/json:
+              schema:
+                type: array
+                items: { $ref: "#/components/schemas/TillState" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    get:
+      tags: [live]
+      summary: One till with its queue (staff).
+      operationId: getTill
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The till.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/TillState" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}/call:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    post:
+      tags: [live]
+      summary: Call the customer of the trolley at the till (board and trolley light).
+      description: No body. 409 when nobody is at the till.
+      operationId: callCustomer
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: Called.
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: false
+                required: [till, trolley]
+                properties:
+                  till: { type: integer, minimum: 1 }
+                  trolley: { type: integer, minimum: 1 }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}/open:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    post:
+      tags: [live]
+      summary: Open the till; the back of longer queues may move over to it.
+      description: No body. Opening an open till changes nothing (200, `moved` empty).
+      operationId: openTill
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The till now and the trolleys sent to it.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/TillChange" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}/close:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    post:
+      tags: [live]
+      summary: Close the till; its queue goes to the other open tills.
+      description: |
+        No body. The trolley at the till is still served. 409 when this is the last open till
+        and trolleys queue for it.
+      operationId: closeTill
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The till now and where its queue went.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/TillChange" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}/payments:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    post:
+      tags: [live]
+      summary: Take payment for the trolley at the till (staff).
+      description: |
+        Idempotent on `payment_id`: the same id again (also after the bill was paid and after a
+        restart) answers the first payment (201) and pays nothing twice; the same id for another
+        trolley or till is 409. The amount must equal the bill's total (422); cash with
+        `tendered_minor` below the amount is 422, `tendered_minor` on a card payment is 422.
+        The trolley must be at this till (409). The payment is durable before the answer; then
+        the trolley leaves for the pickup bay.
+      operationId: takePayment
+      x-roles: [admin, cashier]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/PaymentRequest" }
+      responses:
+        "201":
+          description: Paid (or the same payment again).
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Payment" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/obstacles:
+    post:
+      tags: [live]
+      summary: People or things a sensor sees on the floor.
+      description: |
+        Each item enters every planner's world until its `ttl_ms` runs out. A report replaces
+        what the same device reported before under the same `source`. Numbers must be finite,
+        `radius_m` 0.05–3, `ttl_ms` 100–60000, at most 256 items (422 otherwise).
+      operationId: reportObstacles
+      x-roles: [admin, trolley]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/ObstacleReport" }
+      responses:
+        "202":
+          description: Taken into the planners' world.
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: false
+                required: [accepted]
+                properties:
+                  accepted: { type: integer, minimum: 0 }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/bills/{id}:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: Bill id.
+        schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+    get:
+      tags: [live]
+      summary: A bill by id, also a paid one (receipts; staff).
+      operationId: getBillById
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The bill; `payment` once paid.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Bill" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
 components:
   securitySchemes:
     bearer:
@@ -607,6 +850,12 @@ components:
       in: path
       required: true
       description: Trolley number.
+      schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+    Till:
+      name: id
+      in: path
+      required: true
+      description: Till id (1-based, as in the map's `tills`).
       schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
   schemas:
     StoreMap:
@@ -961,6 +1210,110 @@ components:
         state: { $ref: "#/components/schemas/BillState" }
         total_minor: { type: integer, minimum: 0 }
         item_count: { type: integer, minimum: 0 }
+    # --- The living store (engineer "live").
+    TripPhase:
+      enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released]
+    TrolleyState:
+      type: object
+      required: [number, phase, pose, lines, device, stopped]
+      properties:
+        number: { type: integer, minimum: 1 }
+        phase:
+          description: Null while the trolley is free (no trip).
+          oneOf:
+            - $ref: "#/components/schemas/TripPhase"
+            - type: "null"
+        pose:
+          type: object
+          required: [x, y, heading_rad]
+          properties:
+            x: { type: number, description: "East [m]." }
+            y: { type: number, description: "North [m]." }
+            heading_rad: { type: number }
+            speed_mps: { type: number }
+        till: { type: integer, minimum: 1 }
+        queue_position: { type: integer, minimum: 0, description: "1 = next; 0 = at the till." }
+        lines: { type: integer, minimum: 0, description: "Lines on its bill (from checkout)." }
+        device: { type: boolean, description: "A device drives it (else the server does)." }
+        stopped: { type: boolean, description: "Stopped: its device's pose went stale." }
+    TillState:
+      type: object
+      required: [id, name, open, serving, queue]
+      properties:
+        id: { type: integer, minimum: 1 }
+        name: { type: string }
+        open: { type: boolean }
+        serving: { type: [integer, "null"], description: "The trolley at (or entering) the till." }
+        queue:
+          type: array
+          description: Head first.
+          items:
+            type: object
+            required: [trolley, queue_position, lines, estimated_wait_ms]
+            properties:
+              trolley: { type: integer, minimum: 1 }
+              queue_position: { type: integer, minimum: 1 }
+              lines: { type: integer, minimum: 0 }
+              estimated_wait_ms:
+                type: integer
+                minimum: 0
+                description: The cashier's work on the trolley served and on those ahead.
+    TillChange:
+      type: object
+      required: [till, moved]
+      properties:
+        till: { $ref: "#/components/schemas/TillState" }
+        moved:
+          type: array
+          items:
+            type: object
+            required: [trolley, from, to]
+            properties:
+              trolley: { type: integer }
+              from: { type: integer }
+              to: { type: integer }
+    PaymentRequest:
+      type: object
+      additionalProperties: false
+      required: [trolley, method, amount_minor, payment_id]
+      properties:
+        trolley: { type: integer, minimum: 1 }
+        method: { enum: [card, cash] }
+        amount_minor: { type: integer, minimum: 0, description: "Must equal the bill's total." }
+        payment_id: { type: string, minLength: 1, maxLength: 64, pattern: "^[!-~]+$", description: "The till's idempotency key." }
+        tendered_minor: { type: integer, minimum: 0, description: "Cash handed over (cash only)." }
+    Payment:
+      type: object
+      required: [payment_id, till, trolley, method, amount_minor, bill_id]
+      properties:
+        payment_id: { type: string }
+        till: { type: integer }
+        trolley: { type: integer }
+        method: { type: string }
+        amount_minor: { type: integer, minimum: 0 }
+        tendered_minor: { type: integer, minimum: 0 }
+        change_minor: { type: integer, minimum: 0 }
+        bill_id: { type: integer, description: "GET /api/v1/bills/{id} for the receipt." }
+    ObstacleReport:
+      type: object
+      additionalProperties: false
+      required: [items]
+      properties:
+        source: { type: string, minLength: 1, maxLength: 64, description: "Which sensor of the device." }
+        items:
+          type: array
+          maxItems: 256
+          items:
+            type: object
+            additionalProperties: false
+            required: [x, y, vx, vy, radius_m, ttl_ms]
+            properties:
+              x: { type: number, description: "[m]" }
+              y: { type: number, description: "[m]" }
+              vx: { type: number, description: "[m/s]" }
+              vy: { type: number, description: "[m/s]" }
+              radius_m: { type: number, minimum: 0.05, maximum: 3 }
+              ttl_ms: { type: integer, minimum: 100, maximum: 60000 }
   responses:
     BadRequest:
       description: Malformed request (JSON syntax, path or query parameters).

@@ -89,7 +89,9 @@ impl Application {
             config.fleet.clone(),
             map.clone(),
             devices.clone(),
-            (),
+            db.clone(),
+            bills.clone(),
+            config.pose_save,
             shutdown.clone(),
             tasks.clone(),
         )
@@ -109,6 +111,24 @@ impl Application {
             shutdown,
             tasks,
         };
+        // The living demo: simulated shoppers and cashier over the service's own code paths.
+        if let Some(fleet) = state.live.get() {
+            use crate::runtime::shop::{ServiceCashier, ServiceShop};
+            let sim = state.config.sim.clone();
+            if sim.shoppers > 0 || sim.cashier {
+                tracing::info!(
+                    shoppers = sim.shoppers,
+                    cashier = sim.cashier,
+                    "the living demo starts"
+                );
+                crate::runtime::fleet::sim::spawn(
+                    fleet,
+                    sim,
+                    ServiceShop::new(state.clone()),
+                    ServiceCashier::new(state.clone()),
+                );
+            }
+        }
         Ok(Self {
             listener,
             state,

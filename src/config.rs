@@ -12,7 +12,7 @@ use std::time::Duration;
 use crate::domain::gtin::LabelLayouts;
 use crate::domain::money::Currency;
 use crate::domain::till_queue::QueueConfig;
-use crate::runtime::fleet::FleetConfig;
+use crate::runtime::fleet::{FleetConfig, SimConfig};
 
 /// A setting that is present but malformed.
 #[derive(Debug, thiserror::Error)]
@@ -73,6 +73,13 @@ pub struct Config {
     /// `domain::gtin::LabelLayout`), or `none`; default: prefixes 02 and 20–24 as documented
     /// in `domain::gtin::LabelLayouts`.
     pub label_layouts: LabelLayouts,
+    // --- The living store's demo and persistence (engineer "live").
+    /// The simulated shoppers and cashier: `TILLWAY_SIM_SHOPPERS` (default 6 with the demo, 0
+    /// without), `TILLWAY_SIM_CASHIER` (default on with the demo).
+    pub sim: SimConfig,
+    /// `TILLWAY_POSE_SAVE_MS`: how often moved trolleys' poses are saved for a restart
+    /// (default 1000).
+    pub pose_save: Duration,
 }
 
 impl Config {
@@ -147,6 +154,8 @@ impl Config {
             currency,
             demo_products: parse(&get, "TILLWAY_DEMO_PRODUCTS", 0)?,
             label_layouts,
+            sim: sim_config(&get)?,
+            pose_save: Duration::from_millis(parse(&get, "TILLWAY_POSE_SAVE_MS", 1_000)?),
         };
         positive(
             "TILLWAY_DB_MAX_CONNECTIONS",
@@ -157,6 +166,7 @@ impl Config {
         positive("TILLWAY_EVENT_CAPACITY", cfg.event_capacity)?;
         positive("TILLWAY_BODY_LIMIT_BYTES", cfg.body_limit_bytes)?;
         positive("TILLWAY_IMPORT_LIMIT_BYTES", cfg.import_limit_bytes)?;
+        positive("TILLWAY_POSE_SAVE_MS", cfg.pose_save.as_millis() as usize)?;
         Ok(cfg)
     }
 
@@ -228,6 +238,15 @@ fn positive(key: &'static str, n: usize) -> Result<(), ConfigError> {
         });
     }
     Ok(())
+}
+
+fn sim_config(get: &impl Fn(&str) -> Option<String>) -> Result<SimConfig, ConfigError> {
+    let demo = parse_bool(get, "TILLWAY_DEMO", true)?;
+    Ok(SimConfig {
+        shoppers: parse(get, "TILLWAY_SIM_SHOPPERS", if demo { 6 } else { 0 })?,
+        cashier: parse_bool(get, "TILLWAY_SIM_CASHIER", demo)?,
+        ..SimConfig::default()
+    })
 }
 
 fn fleet_config(get: &impl Fn(&str) -> Option<String>) -> Result<FleetConfig, ConfigError> {

@@ -10,6 +10,7 @@ pub mod codes;
 pub mod devices;
 pub mod extract;
 pub mod health;
+pub mod live;
 pub mod map;
 pub mod products;
 pub mod simulations;
@@ -60,6 +61,8 @@ pub fn router(state: AppState) -> Router {
         .merge(bills::router())
         .merge(simulations::router())
         .merge(map::router())
+        // The living store (engineer "live").
+        .merge(live::router())
         .fallback_service(ServeDir::new(static_dir()))
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(

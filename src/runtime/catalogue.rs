@@ -83,6 +83,21 @@ impl Catalogue {
             .cloned()
     }
 
+    /// Codes of up to `limit` products a shopper can scan as they are: active, priced per unit
+    /// (weighed products need a scale label), in GTIN order.
+    pub fn codes(&self, limit: usize) -> Vec<String> {
+        let map = self.products.read().unwrap_or_else(|e| e.into_inner());
+        let mut codes: Vec<String> = map
+            .values()
+            .filter(|p| p.active && p.gtin.restricted_prefix().is_none())
+            .filter(|p| matches!(p.pricing, crate::domain::product::Pricing::Unit(_)))
+            .map(|p| p.gtin.as_str().to_owned())
+            .collect();
+        codes.sort_unstable();
+        codes.truncate(limit);
+        codes
+    }
+
     /// Creates or replaces a product; `true` when it is new.
     pub async fn put(&self, db: &Db, product: Product) -> Result<bool, ApiError> {
         let _order = self.writer.lock().await;

@@ -8,6 +8,23 @@
 //!
 //! Rejected: starting the fleet inside `PUT /api/v1/map` (the handler would own a lifetime that
 //! outlives the request) and a fleet with an empty placeholder map (every trip would fail).
+//!
+//! # Persistence and restart
+//! The fleet saves through [`DbTripStore`] (every phase and queue change, in order). At start,
+//! after adding the trolleys, the saved records and queues go to [`Fleet::restore`], then the
+//! trips are reconciled with the bills, which are written first and may be ahead after a crash
+//! between the two writes: a submitted (or at-till) bill whose trolley has no trip is queued
+//! again; a trolley restored at its till whose latest bill is paid leaves for the pickup bay.
+//!
+//! Poses: a record carries the pose at its phase or queue change, which can be a whole aisle
+//! ago. A pose saver writes every moved trolley's pose each `TILLWAY_POSE_SAVE_MS` (default
+//! 1 s; one transaction for all, only trolleys that moved ≥ 5 cm) and once more at shutdown, so
+//! a restart puts a trolley back within about a second of driving (≤ 1 m at 1 m/s) of where
+//! it was. Rejected: saving a record on every waypoint (10 writes per second per trolley, the
+//! fsync rate of SQLite for 20 trolleys, for nothing a second-old pose would not give).
+//!
+//! Bills follow the trips: a trolley entering its till puts its bill `at_till` (for the
+//! dashboard); a payment writes it again (a harmless repeat) in case this follower lagged.
 
 use std::sync::Arc;
 
@@ -15,9 +32,16 @@ use tokio::sync::OnceCell;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
+use std::time::Duration;
+
+use crate::db::Db;
+use crate::db::trips::DbTripStore;
+use crate::domain::bill::BillEvent;
+use crate::domain::trip::TripPhase;
 use crate::error::ApiError;
+use crate::runtime::bills::Bills;
 use crate::runtime::devices::Devices;
-use crate::runtime::fleet::{Fleet, FleetConfig, FleetError, TripStore};
+use crate::runtime::fleet::{Fleet, FleetConfig, FleetError, FleetEvent, Pose};
 use crate::runtime::map::{CurrentMap, StoreMapHandle};
 
 /// The handle. Cheap to clone.
@@ -36,12 +60,16 @@ impl std::fmt::Debug for Live {
 
 impl Live {
     /// Starts the fleet now if a map exists, else as soon as one is stored; then follows the
-    /// map's new versions until `shutdown`. Trolleys are those `devices` knows.
-    pub async fn start<S: TripStore + Clone>(
+    /// map's new versions until `shutdown`. Trolleys are those `devices` knows; trips and
+    /// queues are saved to and restored from `db`, and reconciled with `bills`.
+    #[allow(clippy::too_many_arguments)]
+    pub async fn start(
         cfg: FleetConfig,
         map: StoreMapHandle,
         devices: Devices,
-        store: S,
+        db: Db,
+        bills: Bills,
+        pose_save: Duration,
         shutdown: CancellationToken,
         tasks: TaskTracker,
     ) -> anyhow::Result<Self> {
@@ -52,7 +80,9 @@ impl Live {
         let starter = Starter {
             cfg,
             devices,
-            store,
+            db,
+            bills,
+            pose_save,
             shutdown: shutdown.clone(),
             tasks: tasks.clone(),
         };
@@ -77,7 +107,7 @@ impl Live {
         Ok(live)
     }
 
-    async fn follow<S: TripStore + Clone>(&self, starter: &Starter<S>, current: &CurrentMap) {
+    async fn follow(&self, starter: &Starter, current: &CurrentMap) {
         let version = current.stored.version;
         match self.fleet.get() {
             Some(fleet) => {
@@ -126,40 +156,180 @@ impl Live {
     }
 }
 
-struct Starter<S> {
+struct Starter {
     cfg: FleetConfig,
     devices: Devices,
-    store: S,
+    db: Db,
+    bills: Bills,
+    pose_save: Duration,
     shutdown: CancellationToken,
     tasks: TaskTracker,
 }
 
-impl<S: TripStore + Clone> Starter<S> {
+impl Starter {
     async fn start(&self, current: &CurrentMap) -> anyhow::Result<Fleet> {
         let version = u64::try_from(current.stored.version).unwrap_or(0);
+        // Read before the fleet starts: its first records overwrite what is saved.
+        let (records, queues) = crate::db::trips::load(&self.db)
+            .await
+            .map_err(|e| anyhow::anyhow!("loading the saved trips: {e}"))?;
         let fleet = Fleet::start(
             self.cfg.clone(),
             current.stored.map.clone(),
             version,
-            self.store.clone(),
+            DbTripStore::new(self.db.clone()),
             self.shutdown.clone(),
             self.tasks.clone(),
         )
         .await
         .map_err(|e| anyhow::anyhow!("starting the fleet on map version {version}: {e}"))?;
+        let mut known = std::collections::BTreeMap::new();
+        for r in &records {
+            known.insert(r.trolley, [r.pose.x, r.pose.y]);
+        }
         for n in self.devices.trolley_numbers() {
             let Ok(n) = u32::try_from(n) else { continue };
             fleet
-                .add_trolley(n, None)
+                .add_trolley(n, known.get(&n).copied())
                 .await
                 .map_err(|e| anyhow::anyhow!("adding trolley {n}: {e}"))?;
         }
+        let numbers = fleet.trolleys();
+        let records: Vec<_> = records
+            .into_iter()
+            .filter(|r| numbers.contains(&r.trolley))
+            .collect();
+        let restored = records.len();
+        if restored > 0 || queues.is_some() {
+            fleet
+                .restore(records, queues)
+                .await
+                .map_err(|e| anyhow::anyhow!("restoring the trips: {e}"))?;
+        }
+        reconcile(&fleet, &self.db, &self.bills).await?;
+        self.tasks.spawn(save_poses(
+            fleet.clone(),
+            self.db.clone(),
+            self.pose_save,
+            self.shutdown.clone(),
+        ));
+        self.tasks.spawn(bills_follow(
+            fleet.clone(),
+            self.bills.clone(),
+            self.shutdown.clone(),
+        ));
         tracing::info!(
             map.version = version,
             trolleys = fleet.trolleys().len(),
+            restored,
             "the fleet is running"
         );
         Ok(fleet)
+    }
+}
+
+/// Brings the restored trips in line with the bills (see the module doc).
+async fn reconcile(fleet: &Fleet, db: &Db, bills: &Bills) -> anyhow::Result<()> {
+    let states = crate::db::bills::latest_states(db).await?;
+    let snap = fleet
+        .snapshot()
+        .await
+        .map_err(|e| anyhow::anyhow!("reconciling: {e}"))?;
+    for (trolley, bill, state) in states {
+        let Ok(n) = u32::try_from(trolley) else {
+            continue;
+        };
+        let Some(v) = snap.trolleys.iter().find(|t| t.number == n) else {
+            continue;
+        };
+        let free = matches!(
+            v.phase.phase,
+            None | Some(TripPhase::Shopping | TripPhase::Released)
+        );
+        match state.as_str() {
+            "submitted" | "at_till" if free => {
+                let lines = bills.get(trolley).await.map_or(0, |b| b.view.lines.len());
+                let lines = u32::try_from(lines).unwrap_or(u32::MAX);
+                match fleet.checkout(n, lines).await {
+                    Ok(a) => tracing::info!(
+                        trolley.id = n,
+                        bill.id = bill,
+                        till = a.till,
+                        "queued a submitted bill that had no trip"
+                    ),
+                    Err(e) => {
+                        tracing::warn!(trolley.id = n, bill.id = bill, error = %e, "a submitted bill has no trip and cannot be queued now; checkout again queues it")
+                    }
+                }
+            }
+            "paid" if v.phase.phase == Some(TripPhase::AtTill) => match fleet.paid(n).await {
+                Ok(()) => tracing::info!(
+                    trolley.id = n,
+                    bill.id = bill,
+                    "a paid trolley left its till after the restart"
+                ),
+                Err(e) => {
+                    tracing::warn!(trolley.id = n, error = %e, "a paid trolley could not leave its till")
+                }
+            },
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Saves every moved trolley's pose each `every`, and once more at shutdown.
+async fn save_poses(fleet: Fleet, db: Db, every: Duration, shutdown: CancellationToken) {
+    let mut last: std::collections::HashMap<u32, Pose> = std::collections::HashMap::new();
+    let mut tick = tokio::time::interval(every.max(Duration::from_millis(10)));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        let stop = tokio::select! {
+            () = shutdown.cancelled() => true,
+            _ = tick.tick() => false,
+        };
+        let Ok(snap) = fleet.snapshot().await else {
+            return;
+        };
+        let moved: Vec<(u32, Pose)> = snap
+            .trolleys
+            .iter()
+            .filter(|t| {
+                last.get(&t.number).is_none_or(|p| {
+                    (p.x - t.pose.x).hypot(p.y - t.pose.y) >= 0.05
+                        || (p.heading_rad - t.pose.heading_rad).abs() >= 0.1
+                })
+            })
+            .map(|t| (t.number, t.pose))
+            .collect();
+        match crate::db::trips::save_poses(&db, &moved).await {
+            Ok(()) => last.extend(moved),
+            Err(e) => tracing::warn!(error = %e, "saving trolley poses failed; retrying next tick"),
+        }
+        if stop {
+            return;
+        }
+    }
+}
+
+/// Puts a trolley's bill `at_till` when the trolley enters its till.
+async fn bills_follow(fleet: Fleet, bills: Bills, shutdown: CancellationToken) {
+    let mut events = fleet.subscribe();
+    loop {
+        let ev = tokio::select! {
+            () = shutdown.cancelled() => return,
+            ev = events.recv() => ev,
+        };
+        match ev {
+            Ok(FleetEvent::Phase { trolley, info }) if info.phase == Some(TripPhase::AtTill) => {
+                if let Err(e) = bills.event(i64::from(trolley), BillEvent::AtTill).await {
+                    tracing::debug!(trolley.id = trolley, error = %e, "bill not put at the till");
+                }
+            }
+            Ok(_) => {}
+            Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
+            Err(tokio::sync::broadcast::error::RecvError::Closed) => return,
+        }
     }
 }
 

@@ -12,4 +12,5 @@ pub mod fleet;
 pub mod live;
 pub mod map;
 pub mod seed;
+pub mod shop;
 pub mod simulations;

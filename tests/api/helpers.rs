@@ -176,6 +176,9 @@ impl TestApp {
             db.data_dir.path().display().to_string(),
         );
         env.insert("TILLWAY_SHUTDOWN_GRACE_MS".into(), "2000".into());
+        // Deterministic tests: no simulated shoppers or cashier (a test may turn them on).
+        env.insert("TILLWAY_SIM_SHOPPERS".into(), "0".into());
+        env.insert("TILLWAY_SIM_CASHIER".into(), "0".into());
         for (k, v) in extra {
             env.insert((*k).into(), (*v).into());
         }

@@ -9,6 +9,7 @@ mod codes;
 mod contract;
 mod devices;
 mod health;
+mod live;
 mod map;
 mod products;
 mod simulations;
