@@ -19,6 +19,7 @@ on_both!(
     obstacles_are_validated,
     a_restart_keeps_the_queues_in_order,
     a_submitted_bill_without_a_trip_is_queued_at_restart,
+    the_living_demo_scans_checks_out_and_pays,
 );
 
 /// Fast simulated time, so a trolley reaches its till within seconds.
@@ -485,4 +486,48 @@ async fn a_submitted_bill_without_a_trip_is_queued_at_restart(app: TestApp) {
         "{t}"
     );
     assert_eq!(queue_of(&till(&app, 3).await), vec![5]);
+}
+
+/// The simulated shoppers and cashier over the service's own code paths: bills are scanned,
+/// checked out, paid at a till, and the trolleys collected.
+async fn the_living_demo_scans_checks_out_and_pays(app: TestApp) {
+    let db = app.stop().await;
+    let app = TestApp::start_on(
+        db,
+        &[
+            ("TILLWAY_SIM_SPEED", "10"),
+            ("TILLWAY_TICK_MS", "50"),
+            ("TILLWAY_SIM_SHOPPERS", "3"),
+            ("TILLWAY_SIM_CASHIER", "1"),
+            ("TILLWAY_MS_PER_LINE", "500"),
+            ("TILLWAY_MS_PER_PAYMENT", "2000"),
+        ],
+    )
+    .await;
+    let deadline = Instant::now() + Duration::from_secs(180);
+    loop {
+        let paid = sqlx_count(&app, "select count(*) from bill where state = 'paid'").await;
+        if paid >= 2 {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "only {paid} bills paid: {}",
+            app.get("/api/v1/trolleys", &app.cashier()).await.text
+        );
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+    // Every paid bill was paid once, by the simulated cashier, for its total.
+    let r = app.get("/api/v1/bills/1", &app.cashier()).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let payments = sqlx_count(&app, "select count(*) from bill_event where kind = 'paid'").await;
+    let paid = sqlx_count(&app, "select count(*) from bill where state = 'paid'").await;
+    assert_eq!(payments, paid);
+    // Only the shoppers' trolleys were used.
+    let all = app.get("/api/v1/trolleys", &app.cashier()).await;
+    for t in all.body.as_array().unwrap() {
+        if t["number"].as_i64().unwrap() > 3 {
+            assert!(t["phase"].is_null(), "{t}");
+        }
+    }
 }
