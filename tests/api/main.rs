@@ -10,6 +10,7 @@ mod codes;
 mod contract;
 mod devices;
 mod health;
+mod live;
 mod map;
 mod products;
 mod simulations;
