@@ -17,6 +17,7 @@ servers:
   - url: http://127.0.0.1:8080
 security:
   - bearer: []
+  - sessionCookie: []
 tags:
   - name: operations
   - name: admin
@@ -24,6 +25,7 @@ tags:
   - name: bills
   - name: planner
   - name: map
+  - name: login
 
 paths:
   /api/v1/health:
@@ -595,12 +597,176 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
 
+  # --- Cashier login, accounts and token rotation (issue 6) ---
+  /api/v1/sessions:
+    post:
+      tags: [login]
+      summary: Log a cashier in with username and password.
+      description: |
+        Answers the session and sets the `tillway_session` cookie (`HttpOnly; SameSite=Strict;
+        Path=/; Max-Age` = the session lifetime, `TILLWAY_SESSION_TTL_MS`, default 12 h).
+        The session works wherever a cashier token does, by that cookie or by
+        `Authorization: Bearer <token>`. Wrong username or password: 401 (the same answer for
+        both). Failed logins are limited per account and per client address: past the limit
+        every attempt, right or wrong, is 429 with `Retry-After` until the window ends.
+      operationId: login
+      security: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [username, password]
+              properties:
+                username: { type: string }
+                password: { type: string }
+      responses:
+        "201":
+          description: Logged in.
+          headers:
+            Set-Cookie:
+              schema: { type: string }
+              description: "`tillway_session=<token>; HttpOnly; SameSite=Strict; Path=/; Max-Age=<s>`"
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/NewSession" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/sessions/current:
+    get:
+      tags: [login]
+      summary: The caller's login session.
+      description: 401 unless the caller is a live login session (a device token is not one).
+      operationId: currentSession
+      x-roles: [cashier]
+      x-session-only: true
+      responses:
+        "200":
+          description: The session.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Session" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+    delete:
+      tags: [login]
+      summary: Log out; the session stops working at once, on open WebSockets too.
+      operationId: logout
+      x-roles: [cashier]
+      x-session-only: true
+      responses:
+        "204":
+          description: Logged out; the cookie is cleared (`Max-Age=0`).
+          headers:
+            Set-Cookie:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/cashiers/{username}:
+    parameters:
+      - name: username
+        in: path
+        required: true
+        schema: { type: string }
+    put:
+      tags: [admin]
+      summary: Create a cashier account or set its password (admin); ends its sessions.
+      description: |
+        A username is 1–64 of letters, digits, `.`, `_`, `-`; a password 12–256 characters
+        (422 otherwise). Only an argon2id hash of the password is stored. Every session of the
+        account ends at once.
+      operationId: setCashier
+      x-roles: [admin]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [password]
+              properties:
+                password: { type: string, minLength: 12, maxLength: 256 }
+      responses:
+        "200":
+          description: Password set.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CashierAccount" }
+        "201":
+          description: Account created.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CashierAccount" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+    delete:
+      tags: [admin]
+      summary: Delete a cashier account and its sessions (admin).
+      operationId: deleteCashier
+      x-roles: [admin]
+      responses:
+        "204": { description: Deleted. }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/devices/{id}/rotate:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        schema: { type: integer, minimum: -9223372036854775808, maximum: 9223372036854775807 }
+    post:
+      tags: [admin]
+      summary: Give a device a new token (admin); the old one is 401 at once.
+      description: |
+        The answer is the only time the new token is shown. Open WebSockets authenticated with
+        the old token close (code 4401). A revoked or unknown device is 404. No body is read.
+      operationId: rotateDevice
+      x-roles: [admin]
+      responses:
+        "200":
+          description: The device with its new token.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/NewDevice" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  # --- end of the login block ---
+
 components:
   securitySchemes:
     bearer:
       type: http
       scheme: bearer
-      description: A device token, `tw_` and 64 hex digits.
+      description: A device token, `tw_` and 64 hex digits, or a login session's, `tws_` and 64.
+    sessionCookie:
+      type: apiKey
+      in: cookie
+      name: tillway_session
+      description: A cashier's login session (`POST /api/v1/sessions`).
   parameters:
     Trolley:
       name: n
@@ -609,6 +775,27 @@ components:
       description: Trolley number.
       schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
   schemas:
+    NewSession:
+      type: object
+      required: [username, role, expires_at_ms, token]
+      properties:
+        username: { type: string }
+        role: { const: cashier }
+        expires_at_ms: { type: integer }
+        token: { type: string, pattern: "^tws_[0-9a-f]{64}$" }
+    Session:
+      type: object
+      required: [username, role, expires_at_ms]
+      properties:
+        username: { type: string }
+        role: { const: cashier }
+        expires_at_ms: { type: integer }
+    CashierAccount:
+      type: object
+      required: [username, created]
+      properties:
+        username: { type: string }
+        created: { type: boolean }
     StoreMap:
       type: object
       description: A store floor (`geometry::store_map::StoreMap`); frame x east, y north, metres.
@@ -1004,6 +1191,16 @@ components:
           schema: { $ref: "#/components/schemas/Problem" }
     Unavailable:
       description: The database cannot take the request now; retry.
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    TooManyRequests:
+      description: |
+        This caller is over its limit (requests a second per device or login, or failed
+        logins per account or address); `Retry-After` says in how many seconds to retry.
+      headers:
+        Retry-After:
+          schema: { type: integer, minimum: 1 }
       content:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }

@@ -18,9 +18,11 @@ use crate::runtime::bills::Bills;
 use crate::runtime::catalogue::Catalogue;
 use crate::runtime::devices::Devices;
 use crate::runtime::events::EventHub;
+use crate::runtime::limits::RateLimiter;
 use crate::runtime::live::Live;
 use crate::runtime::map::StoreMapHandle;
 use crate::runtime::seed;
+use crate::runtime::sessions::Sessions;
 use crate::runtime::simulations::Simulations;
 use crate::state::AppState;
 use crate::telemetry::{self, Metrics};
@@ -56,10 +58,14 @@ impl Application {
         let catalogue = Catalogue::load(&db, config.label_layouts.clone())
             .await
             .context("loading the catalogue")?;
+        let sessions = Sessions::load(&db, &config.trust)
+            .await
+            .context("loading the login sessions")?;
         let base_url = base_url(&config, addr);
         let creds_path = config.credentials_path();
         if config.demo && seed::is_empty(&db).await? {
-            let creds = seed::seed_store(&db, &devices, &base_url).await?;
+            let mut creds = seed::seed_store(&db, &devices, &base_url).await?;
+            creds.cashier_login = Some(seed::seed_cashier_login(&db, &sessions).await?);
             let n = seed::seed_catalogue(&db, &catalogue, config.demo_products).await?;
             seed::write_credentials(&creds_path, &creds)?;
             tracing::info!(path = %creds_path.display(), products = n, "seeded the demo store");
@@ -95,6 +101,10 @@ impl Application {
         )
         .await
         .context("starting the living store")?;
+        let rate = RateLimiter::new(
+            config.trust.device_rate_per_s,
+            config.trust.device_rate_per_s.saturating_mul(2),
+        );
         let state = AppState {
             config: Arc::new(config),
             db,
@@ -108,6 +118,8 @@ impl Application {
             metrics,
             shutdown,
             tasks,
+            rate,
+            sessions,
         };
         Ok(Self {
             listener,
@@ -147,6 +159,8 @@ impl Application {
             }
         });
         let router = crate::http::router(state.clone());
+        // With the peer address, for the per-address login limit.
+        let router = router.into_make_service_with_connect_info::<SocketAddr>();
         axum::serve(self.listener, router)
             .with_graceful_shutdown(token.clone().cancelled_owned())
             .await?;

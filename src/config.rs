@@ -73,6 +73,35 @@ pub struct Config {
     /// `domain::gtin::LabelLayout`), or `none`; default: prefixes 02 and 20–24 as documented
     /// in `domain::gtin::LabelLayouts`.
     pub label_layouts: LabelLayouts,
+    /// Logins, origins and abuse limits (see [`TrustConfig`]).
+    pub trust: TrustConfig,
+}
+
+/// Logins, origins and abuse limits.
+#[derive(Debug, Clone)]
+pub struct TrustConfig {
+    /// `TILLWAY_SESSION_TTL_MS`: how long a cashier login lasts (default 12 h).
+    pub session_ttl: Duration,
+    /// `TILLWAY_LOGIN_MAX_FAILURES_PER_ACCOUNT`: failed logins on one account per window
+    /// before 429 (default 5).
+    pub login_failures_per_account: u32,
+    /// `TILLWAY_LOGIN_MAX_FAILURES_PER_ADDRESS`: failed logins from one client address per
+    /// window before 429 (default 20).
+    pub login_failures_per_address: u32,
+    /// `TILLWAY_LOGIN_WINDOW_MS`: the window of those counts (default 300000 = 5 min).
+    pub login_window: Duration,
+    /// `TILLWAY_ALLOWED_ORIGINS`: comma list of origins besides the server's own whose
+    /// WebSocket upgrades and cookie-authenticated writes are accepted (default none).
+    pub allowed_origins: Vec<String>,
+    /// `TILLWAY_CORS_ORIGINS`: comma list of origins answered with CORS headers (default
+    /// none: no CORS headers at all).
+    pub cors_origins: Vec<String>,
+    /// `TILLWAY_DEVICE_RATE_PER_S`: requests a second per caller, burst twice that
+    /// (default 500).
+    pub device_rate_per_s: u32,
+    /// `TILLWAY_MAX_IN_FLIGHT`: requests handled at once; more are refused with 503 at once
+    /// (default 1024).
+    pub max_in_flight: usize,
 }
 
 impl Config {
@@ -147,6 +176,7 @@ impl Config {
             currency,
             demo_products: parse(&get, "TILLWAY_DEMO_PRODUCTS", 0)?,
             label_layouts,
+            trust: trust_config(&get)?,
         };
         positive(
             "TILLWAY_DB_MAX_CONNECTIONS",
@@ -255,6 +285,55 @@ fn fleet_config(get: &impl Fn(&str) -> Option<String>) -> Result<FleetConfig, Co
     Ok(cfg)
 }
 
+fn trust_config(get: &impl Fn(&str) -> Option<String>) -> Result<TrustConfig, ConfigError> {
+    let origins = |key: &str| -> Vec<String> {
+        get(key)
+            .unwrap_or_default()
+            .split(',')
+            .map(|o| o.trim().trim_end_matches('/').to_ascii_lowercase())
+            .filter(|o| !o.is_empty())
+            .collect()
+    };
+    let cfg = TrustConfig {
+        session_ttl: Duration::from_millis(parse(get, "TILLWAY_SESSION_TTL_MS", 43_200_000)?),
+        login_failures_per_account: parse(get, "TILLWAY_LOGIN_MAX_FAILURES_PER_ACCOUNT", 5)?,
+        login_failures_per_address: parse(get, "TILLWAY_LOGIN_MAX_FAILURES_PER_ADDRESS", 20)?,
+        login_window: Duration::from_millis(parse(get, "TILLWAY_LOGIN_WINDOW_MS", 300_000)?),
+        allowed_origins: origins("TILLWAY_ALLOWED_ORIGINS"),
+        cors_origins: origins("TILLWAY_CORS_ORIGINS"),
+        device_rate_per_s: parse(get, "TILLWAY_DEVICE_RATE_PER_S", 500)?,
+        max_in_flight: parse(get, "TILLWAY_MAX_IN_FLIGHT", 1024)?,
+    };
+    positive(
+        "TILLWAY_SESSION_TTL_MS",
+        cfg.session_ttl.as_millis() as usize,
+    )?;
+    positive(
+        "TILLWAY_LOGIN_MAX_FAILURES_PER_ACCOUNT",
+        cfg.login_failures_per_account as usize,
+    )?;
+    positive(
+        "TILLWAY_LOGIN_MAX_FAILURES_PER_ADDRESS",
+        cfg.login_failures_per_address as usize,
+    )?;
+    positive(
+        "TILLWAY_LOGIN_WINDOW_MS",
+        cfg.login_window.as_millis() as usize,
+    )?;
+    positive("TILLWAY_DEVICE_RATE_PER_S", cfg.device_rate_per_s as usize)?;
+    positive("TILLWAY_MAX_IN_FLIGHT", cfg.max_in_flight)?;
+    for o in cfg.allowed_origins.iter().chain(&cfg.cors_origins) {
+        if !(o.starts_with("http://") || o.starts_with("https://")) {
+            return Err(ConfigError {
+                key: "TILLWAY_ALLOWED_ORIGINS / TILLWAY_CORS_ORIGINS",
+                value: o.clone(),
+                reason: "an origin is scheme://host[:port]".into(),
+            });
+        }
+    }
+    Ok(cfg)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -322,6 +401,29 @@ mod tests {
         assert_eq!(e.key, "TILLWAY_LABEL_LAYOUTS");
         let e = with(&[("TILLWAY_CURRENCY", "euro")]).err().unwrap();
         assert_eq!(e.key, "TILLWAY_CURRENCY");
+    }
+
+    #[test]
+    fn trust_settings_default_and_parse() {
+        let c = with(&[]).unwrap().trust;
+        assert_eq!(c.session_ttl, Duration::from_secs(12 * 3600));
+        assert_eq!(c.device_rate_per_s, 500);
+        assert_eq!(c.max_in_flight, 1024);
+        assert!(c.cors_origins.is_empty() && c.allowed_origins.is_empty());
+        let c = with(&[
+            ("TILLWAY_CORS_ORIGINS", " https://A.example/ ,http://b:8080"),
+            ("TILLWAY_SESSION_TTL_MS", "1000"),
+        ])
+        .unwrap()
+        .trust;
+        assert_eq!(c.cors_origins, ["https://a.example", "http://b:8080"]);
+        assert_eq!(c.session_ttl, Duration::from_secs(1));
+        let e = with(&[("TILLWAY_ALLOWED_ORIGINS", "example.com")])
+            .err()
+            .unwrap();
+        assert!(e.key.contains("TILLWAY_ALLOWED_ORIGINS"));
+        let e = with(&[("TILLWAY_MAX_IN_FLIGHT", "0")]).err().unwrap();
+        assert_eq!(e.key, "TILLWAY_MAX_IN_FLIGHT");
     }
 
     #[test]

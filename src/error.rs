@@ -54,6 +54,16 @@ pub enum ApiError {
     /// 503: the database (or the bill writer) cannot take the request now.
     #[error("service unavailable: {0}")]
     Unavailable(String),
+    /// 429 or 503 with `Retry-After`: a rate or capacity limit was hit; nothing was done.
+    #[error("{detail}")]
+    Limited {
+        /// 429 (this caller is too fast) or 503 (the server is full).
+        status: StatusCode,
+        /// What was limited, safe to show (not shown on 503).
+        detail: String,
+        /// Seconds to wait, for `Retry-After`.
+        retry_after_s: u64,
+    },
     /// 500: a bug or an unexpected failure.
     #[error("internal error")]
     Internal(#[from] anyhow::Error),
@@ -71,6 +81,7 @@ impl ApiError {
             Self::Conflict(_) => StatusCode::CONFLICT,
             Self::Rejected { status, .. } => *status,
             Self::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            Self::Limited { status, .. } => *status,
             Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -171,11 +182,20 @@ impl IntoResponse for ApiError {
             tracing::error!(error = ?self, "request failed: {self}");
         }
         let detail = Some(self.to_string());
+        let retry_after = match &self {
+            Self::Limited { retry_after_s, .. } => Some(*retry_after_s),
+            _ => None,
+        };
         let errors = match self {
             Self::ImportRejected(rows) => Some(rows),
             _ => None,
         };
-        problem(status, detail, errors)
+        let mut res = problem(status, detail, errors);
+        if let Some(s) = retry_after {
+            res.headers_mut()
+                .insert(axum::http::header::RETRY_AFTER, s.into());
+        }
+        res
     }
 }
 
@@ -205,6 +225,19 @@ mod tests {
         let b = body_of(r).await;
         assert!(b.get("detail").is_none());
         assert!(!b.to_string().contains("hunter2"));
+    }
+
+    #[tokio::test]
+    async fn limits_carry_retry_after() {
+        let r = ApiError::Limited {
+            status: StatusCode::TOO_MANY_REQUESTS,
+            detail: "slow down".into(),
+            retry_after_s: 3,
+        }
+        .into_response();
+        assert_eq!(r.status(), 429);
+        assert_eq!(r.headers()[axum::http::header::RETRY_AFTER], "3");
+        assert_eq!(body_of(r).await["detail"], "slow down");
     }
 
     #[tokio::test]

@@ -12,9 +12,12 @@ use crate::db::Db;
 use crate::runtime::bills::Bills;
 use crate::runtime::catalogue::Catalogue;
 use crate::runtime::devices::Devices;
+use crate::runtime::devices::Principal;
 use crate::runtime::events::EventHub;
+use crate::runtime::limits::RateLimiter;
 use crate::runtime::live::Live;
 use crate::runtime::map::StoreMapHandle;
+use crate::runtime::sessions::Sessions;
 use crate::runtime::simulations::Simulations;
 use crate::telemetry::Metrics;
 
@@ -45,6 +48,22 @@ pub struct AppState {
     pub shutdown: CancellationToken,
     /// Every background task, so shutdown can wait for them.
     pub tasks: TaskTracker,
+    /// Cashier accounts and login sessions.
+    pub sessions: Sessions,
+    /// Requests a second per caller (device, or cashier account logged in).
+    pub rate: RateLimiter<(bool, i64)>,
+}
+
+impl AppState {
+    /// A token cancelled when the credential behind `p` stops working: its device token is
+    /// revoked or rotated, or its session logs out or expires. Already cancelled when it has
+    /// stopped. Long-lived connections (WebSockets) select on it and close.
+    pub fn auth_guard(&self, p: &Principal) -> CancellationToken {
+        match p.session {
+            Some(id) => self.sessions.guard(id),
+            None => self.devices.guard(p.device_id),
+        }
+    }
 }
 
 impl FromRef<AppState> for Db {

@@ -22,6 +22,8 @@ const INSERT: &str = "insert into device (id, role, trolley, token_sha256, creat
 const ACTIVE: &str = "select id, role, trolley, token_sha256, created_ms from device \
                       where revoked_ms is null order by id";
 const REVOKE: &str = "update device set revoked_ms = $2 where id = $1 and revoked_ms is null";
+const ROTATE: &str = "update device set token_sha256 = $2 where id = $1 and revoked_ms is null";
+const GET: &str = "select id, role, trolley, token_sha256, created_ms from device where id = $1";
 const COUNT: &str = "select count(*) from device";
 
 /// Stores a new device.
@@ -50,6 +52,23 @@ pub async fn revoke(db: &Db, id: i64, now_ms: i64) -> Result<bool, sqlx::Error> 
         .execute(db.pool())
         .await?;
     Ok(r.rows_affected() > 0)
+}
+
+/// Replaces an active device's token hash; `None` when it does not exist or was revoked.
+pub async fn rotate(
+    db: &Db,
+    id: i64,
+    token_sha256: &str,
+) -> Result<Option<DeviceRow>, sqlx::Error> {
+    let r = sqlx::query(ROTATE)
+        .bind(id)
+        .bind(token_sha256)
+        .execute(db.pool())
+        .await?;
+    if r.rows_affected() == 0 {
+        return Ok(None);
+    }
+    sqlx::query_as(GET).bind(id).fetch_optional(db.pool()).await
 }
 
 /// How many devices were ever made (0 means an empty database).

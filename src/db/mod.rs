@@ -5,6 +5,7 @@
 //! integration suite, which runs on both backends: `Any` has no compile-time query checks.
 
 pub mod bills;
+pub mod cashiers;
 pub mod devices;
 pub mod maps;
 pub mod products;

@@ -1,39 +1,90 @@
-//! Bearer-token authentication and the role checks handlers call.
+//! Authentication (device token, or a cashier's login session by bearer or cookie), the
+//! per-caller rate limit, and the role checks handlers call.
 //!
-//! The extractor costs one SHA-256 and one hash-map lookup (see `runtime::devices`).
+//! The extractor costs one SHA-256 and two hash-map lookups (see `runtime::devices`).
 
 use axum::extract::FromRequestParts;
-use axum::http::header::AUTHORIZATION;
+use axum::http::header::{AUTHORIZATION, COOKIE};
 use axum::http::request::Parts;
+use axum::http::{HeaderMap, StatusCode};
 
 use crate::error::ApiError;
 use crate::runtime::devices::{Principal, Role};
+use crate::runtime::limits::retry_after_secs;
+use crate::runtime::sessions::SESSION_PREFIX;
 use crate::state::AppState;
 
 /// The authenticated caller. Rejects with 401 when the token is missing, unknown or revoked.
 #[derive(Debug, Clone, Copy)]
 pub struct Auth(pub Principal);
 
-impl FromRequestParts<AppState> for Auth {
-    type Rejection = ApiError;
+/// The cookie that carries a login session's secret.
+pub const SESSION_COOKIE: &str = "tillway_session";
 
-    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
-        let header = parts
-            .headers
-            .get(AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .ok_or(ApiError::Unauthorized)?;
+/// The value of cookie `name` in the request's `Cookie` headers.
+pub fn cookie<'a>(headers: &'a HeaderMap, name: &str) -> Option<&'a str> {
+    headers
+        .get_all(COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(';'))
+        .filter_map(|pair| pair.trim().split_once('='))
+        .find(|(k, _)| *k == name)
+        .map(|(_, v)| v.trim())
+}
+
+/// Whether the request would be authenticated by the session cookie (it has one and no
+/// `Authorization` header, which takes precedence).
+pub fn uses_session_cookie(headers: &HeaderMap) -> bool {
+    headers.get(AUTHORIZATION).is_none() && cookie(headers, SESSION_COOKIE).is_some()
+}
+
+fn authenticate(headers: &HeaderMap, state: &AppState) -> Result<Principal, ApiError> {
+    if let Some(header) = headers.get(AUTHORIZATION) {
+        let header = header.to_str().map_err(|_| ApiError::Unauthorized)?;
         let token = header
             .strip_prefix("Bearer ")
             .or_else(|| header.strip_prefix("bearer "))
             .map(str::trim)
             .filter(|t| !t.is_empty())
             .ok_or(ApiError::Unauthorized)?;
-        state
-            .devices
-            .authenticate(token)
-            .map(Auth)
-            .ok_or(ApiError::Unauthorized)
+        return if token.starts_with(SESSION_PREFIX) {
+            state.sessions.authenticate(token)
+        } else {
+            state.devices.authenticate(token)
+        }
+        .ok_or(ApiError::Unauthorized);
+    }
+    cookie(headers, SESSION_COOKIE)
+        .filter(|s| s.starts_with(SESSION_PREFIX))
+        .and_then(|s| state.sessions.authenticate(s))
+        .ok_or(ApiError::Unauthorized)
+}
+
+impl FromRequestParts<AppState> for Auth {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
+        // Authenticated (and counted against the rate) once per request, however many
+        // extractors ask.
+        if let Some(p) = parts.extensions.get::<Principal>() {
+            return Ok(Auth(*p));
+        }
+        let p = authenticate(&parts.headers, state)?;
+        let key = (p.session.is_some(), p.device_id);
+        if let Err(wait) = state.rate.check(&key) {
+            let s = retry_after_secs(wait);
+            return Err(ApiError::Limited {
+                status: StatusCode::TOO_MANY_REQUESTS,
+                detail: format!(
+                    "more than {} requests a second from this caller; retry in {s} s",
+                    state.config.trust.device_rate_per_s
+                ),
+                retry_after_s: s,
+            });
+        }
+        parts.extensions.insert(p);
+        Ok(Auth(p))
     }
 }
 
@@ -143,5 +194,24 @@ impl<R: Roles> FromRequestParts<AppState> for TrolleyAccess<R> {
             trolley: n,
             _roles: std::marker::PhantomData,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cookies_are_found_among_others() {
+        let mut h = HeaderMap::new();
+        assert_eq!(cookie(&h, SESSION_COOKIE), None);
+        h.append(COOKIE, "a=1; tillway_session=tws_ab ; b=2".parse().unwrap());
+        assert_eq!(cookie(&h, SESSION_COOKIE), Some("tws_ab"));
+        assert!(uses_session_cookie(&h));
+        h.insert(AUTHORIZATION, "Bearer tw_x".parse().unwrap());
+        assert!(!uses_session_cookie(&h), "a bearer token takes precedence");
+        let mut h = HeaderMap::new();
+        h.append(COOKIE, "x_tillway_session=1".parse().unwrap());
+        assert_eq!(cookie(&h, SESSION_COOKIE), None);
     }
 }

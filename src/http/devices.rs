@@ -1,4 +1,4 @@
-//! Admin routes for the store's fixtures: trolleys and devices (tokens).
+//! Admin routes for the store's fixtures: trolleys and devices (tokens: issue, revoke, rotate).
 
 use axum::Json;
 use axum::Router;
@@ -20,6 +20,7 @@ pub fn router() -> Router<AppState> {
         .route("/api/v1/trolleys", post(create_trolley))
         .route("/api/v1/devices", post(create_device))
         .route("/api/v1/devices/{id}", delete(revoke_device))
+        .route("/api/v1/devices/{id}/rotate", post(rotate_device))
 }
 
 #[derive(Debug, Deserialize)]
@@ -62,4 +63,12 @@ async fn revoke_device(
 ) -> Result<StatusCode, ApiError> {
     st.devices.revoke(&st.db, id).await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+async fn rotate_device(
+    State(st): State<AppState>,
+    _admin: Allowed<AdminRole>,
+    AppPath(id): AppPath<i64>,
+) -> Result<Json<NewDevice>, ApiError> {
+    Ok(Json(st.devices.rotate(&st.db, id).await?))
 }

@@ -12,6 +12,7 @@ pub mod extract;
 pub mod health;
 pub mod map;
 pub mod products;
+pub mod sessions;
 pub mod simulations;
 
 use std::path::PathBuf;
@@ -60,6 +61,7 @@ pub fn router(state: AppState) -> Router {
         .merge(bills::router())
         .merge(simulations::router())
         .merge(map::router())
+        .merge(sessions::router())
         .fallback_service(ServeDir::new(static_dir()))
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(

@@ -13,8 +13,10 @@ use rand::RngCore;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use super::guards::AuthGuards;
 use crate::db::{self, Db, devices::DeviceRow};
 use crate::error::ApiError;
+use tokio_util::sync::CancellationToken;
 
 /// What a device may do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -67,6 +69,9 @@ pub struct Principal {
     pub role: Role,
     /// The trolley it is bound to (scanner and trolley roles).
     pub trolley: Option<i64>,
+    /// `Some(session id)` for a cashier logged in with a password (`runtime::sessions`);
+    /// `device_id` is then the cashier account's id.
+    pub session: Option<i64>,
 }
 
 /// A device as the API shows it; `token` only in the answer that made it.
@@ -108,6 +113,8 @@ pub struct Devices {
     tokens: Arc<RwLock<HashMap<Hash, Principal>>>,
     /// Known trolley numbers.
     trolleys: Arc<RwLock<BTreeSet<i64>>>,
+    /// Cancelled per device when its token is revoked or rotated.
+    guards: AuthGuards,
 }
 
 impl Devices {
@@ -135,6 +142,7 @@ impl Devices {
                         device_id: r.id,
                         role,
                         trolley: r.trolley,
+                        session: None,
                     },
                 );
             }
@@ -244,6 +252,7 @@ impl Devices {
                     device_id: row.id,
                     role,
                     trolley,
+                    session: None,
                 },
             );
         Ok(NewDevice {
@@ -263,7 +272,57 @@ impl Devices {
             .write()
             .unwrap_or_else(|e| e.into_inner())
             .retain(|_, p| p.device_id != id);
+        self.guards.end(id);
         Ok(())
+    }
+
+    /// Gives device `id` a fresh token: the old one stops working at once (and its guards
+    /// fire); the new one is returned once and only its hash kept.
+    pub async fn rotate(&self, db: &Db, id: i64) -> Result<NewDevice, ApiError> {
+        let token = new_token();
+        let hash = token_hash(&token);
+        let Some(row) = db::devices::rotate(db, id, &hex::encode(hash)).await? else {
+            return Err(ApiError::not_found("device", id));
+        };
+        let role = Role::parse(&row.role).ok_or_else(|| {
+            ApiError::Internal(anyhow::anyhow!(
+                "device {id} has a bad role in the database"
+            ))
+        })?;
+        {
+            let mut map = self.tokens.write().unwrap_or_else(|e| e.into_inner());
+            map.retain(|_, p| p.device_id != id);
+            map.insert(
+                hash,
+                Principal {
+                    device_id: id,
+                    role,
+                    trolley: row.trolley,
+                    session: None,
+                },
+            );
+        }
+        self.guards.end(id);
+        Ok(NewDevice {
+            id,
+            role,
+            trolley: row.trolley,
+            token,
+        })
+    }
+
+    /// A token cancelled when device `id`'s token is revoked or rotated (already cancelled
+    /// when it is not active now).
+    pub fn guard(&self, id: i64) -> CancellationToken {
+        self.guards
+            .guard(id, || {
+                self.tokens
+                    .read()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .values()
+                    .any(|p| p.device_id == id)
+            })
+            .0
     }
 }
 

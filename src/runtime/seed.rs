@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::catalogue::Catalogue;
 use super::devices::{Devices, Role};
+use super::sessions::Sessions;
 use crate::db::{self, Db, stores::TillRow};
 use crate::domain::demo;
 
@@ -30,6 +31,31 @@ pub struct Credentials {
     pub scanners: BTreeMap<String, String>,
     /// Trolley number → that trolley's onboard-computer token.
     pub trolleys: BTreeMap<String, String>,
+    /// The demo cashier's browser login (absent in files written before logins existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cashier_login: Option<CashierLogin>,
+}
+
+/// A cashier's username and password for `POST /api/v1/sessions`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CashierLogin {
+    /// Always `cashier` in the demo.
+    pub username: String,
+    /// Random, 24 letters and digits.
+    pub password: String,
+}
+
+/// Makes the demo cashier account `cashier` with a random password.
+pub async fn seed_cashier_login(db: &Db, sessions: &Sessions) -> anyhow::Result<CashierLogin> {
+    let login = CashierLogin {
+        username: "cashier".into(),
+        password: super::sessions::random_password(),
+    };
+    sessions
+        .set_password(db, &login.username, &login.password)
+        .await
+        .map_err(|e| anyhow::anyhow!("seeding the cashier login: {e}"))?;
+    Ok(login)
 }
 
 /// Whether the database is empty (no trolley and no device yet).
@@ -82,6 +108,7 @@ pub async fn seed_store(db: &Db, devices: &Devices, base_url: &str) -> anyhow::R
         cashier: cashier.token,
         scanners,
         trolleys,
+        cashier_login: None,
     })
 }
 

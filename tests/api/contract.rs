@@ -12,6 +12,7 @@ fn concrete(template: &str) -> String {
         .replace("{gtin}", "04006381333931")
         .replace("{code}", "4006381333931")
         .replace("{id}", "1")
+        .replace("{username}", "nobody")
 }
 
 async fn every_documented_operation_is_routed(app: TestApp) {
@@ -73,11 +74,41 @@ on_both!(authorization_matrix_follows_api_yaml);
 /// (label, token, role, trolley the device is bound to).
 type Caller<'a> = (&'a str, Option<String>, Option<&'a str>, Option<i64>);
 
-/// Every operation × every kind of caller answers as `x-roles` / `x-trolley-bound` say:
-/// 401 without or with a revoked token, 403 for other roles and other trolleys' devices.
-/// An operation that needs a token but has no `x-roles` fails the test.
+/// Every operation × every kind of caller answers as `x-roles` / `x-trolley-bound` /
+/// `x-session-only` say: 401 without a token or with a revoked or rotated one, an expired or
+/// logged-out session; 403 for other roles and other trolleys' devices; a live cashier
+/// session (bearer or cookie) as a cashier. An operation that needs a token but has no
+/// `x-roles` fails the test.
 async fn authorization_matrix_follows_api_yaml(app: TestApp) {
+    // Short sessions, so one can expire before the matrix starts.
+    let db = app.stop().await;
+    let app = TestApp::start_on(db, &[("TILLWAY_SESSION_TTL_MS", "2000")]).await;
     let admin = app.admin();
+    let expired = crate::sessions::login(&app).await;
+    let logged_out = crate::sessions::login(&app).await;
+    let r = app
+        .call(
+            "DELETE",
+            "/api/v1/sessions/current",
+            Some(&logged_out),
+            None,
+        )
+        .await;
+    assert_eq!(r.status, 204);
+    let r = app
+        .post("/api/v1/devices", &admin, json!({"role": "cashier"}))
+        .await;
+    let rotated = r.body["token"].as_str().unwrap().to_owned();
+    let rotated_id = r.body["id"].as_i64().unwrap();
+    let r = app
+        .call(
+            "POST",
+            &format!("/api/v1/devices/{rotated_id}/rotate"),
+            Some(&admin),
+            None,
+        )
+        .await;
+    assert_eq!(r.status, 200);
     let r = app
         .post(
             "/api/v1/devices",
@@ -125,7 +156,15 @@ async fn authorization_matrix_follows_api_yaml(app: TestApp) {
             Some("trolley"),
             Some(2),
         ),
+        ("rotated", Some(rotated), None, None),
+        ("logged-out session", Some(logged_out), None, None),
     ];
+    tokio::time::sleep(std::time::Duration::from_millis(2100)).await;
+    let expired_cookie =
+        crate::sessions::with_cookie(&app, "GET", "/api/v1/trolleys/1/bill", &expired, None).await;
+    assert_eq!(expired_cookie.status, 401, "an expired session by cookie");
+    let mut callers = callers;
+    callers.push(("expired session", Some(expired), None, None));
     let doc = &contract().doc;
     for (template, item) in doc["paths"].as_object().unwrap() {
         for method in ["get", "put", "post", "delete"] {
@@ -143,15 +182,37 @@ async fn authorization_matrix_follows_api_yaml(app: TestApp) {
                 .map(|r| r.as_str().unwrap())
                 .collect();
             let bound = op["x-trolley-bound"].as_bool().unwrap_or(false);
+            let session_only = op["x-session-only"].as_bool().unwrap_or(false);
             let path = concrete(template);
-            for (label, token, role, trolley) in &callers {
+            // A live session, fresh for each operation (logout ends one), by bearer and by
+            // cookie.
+            let by_bearer = crate::sessions::login(&app).await;
+            let by_cookie = crate::sessions::login(&app).await;
+            for (label, token, role, trolley) in callers
+                .iter()
+                .cloned()
+                .chain([("session", Some(by_bearer), Some("cashier"), None)])
+                .chain([("session cookie", None, Some("cashier"), None)])
+            {
                 let body = matches!(method, "put" | "post").then(|| json!({}));
-                let r = app
-                    .call(&method.to_uppercase(), &path, token.as_deref(), body)
-                    .await;
+                let r = if label == "session cookie" {
+                    crate::sessions::with_cookie(
+                        &app,
+                        &method.to_uppercase(),
+                        &path,
+                        &by_cookie,
+                        body,
+                    )
+                    .await
+                } else {
+                    app.call(&method.to_uppercase(), &path, token.as_deref(), body)
+                        .await
+                };
+                let is_session = label.starts_with("session");
                 let want = match role {
                     None => Some(401),
-                    Some(role) if !roles.contains(role) => Some(403),
+                    Some(_) if session_only && !is_session => Some(401),
+                    Some(role) if !roles.contains(&role) => Some(403),
                     Some(_) if bound && trolley.is_some_and(|t| t != 1) => Some(403),
                     Some(_) => None,
                 };

@@ -11,4 +11,5 @@ mod devices;
 mod health;
 mod map;
 mod products;
+mod sessions;
 mod simulations;
