@@ -75,6 +75,9 @@ pub struct Config {
     pub label_layouts: LabelLayouts,
     /// Logins, origins and abuse limits (see [`TrustConfig`]).
     pub trust: TrustConfig,
+    /// The WebSockets' limits and keepalive (`TILLWAY_WS_MAX_MESSAGE_BYTES`,
+    /// `TILLWAY_WS_MESSAGES_PER_S`, `TILLWAY_WS_PING_MS`).
+    pub ws: WsConfig,
 }
 
 /// Logins, origins and abuse limits.
@@ -102,6 +105,28 @@ pub struct TrustConfig {
     /// `TILLWAY_MAX_IN_FLIGHT`: requests handled at once; more are refused with 503 at once
     /// (default 1024).
     pub max_in_flight: usize,
+}
+
+/// Limits and keepalive of every WebSocket (trolley, dashboard, display).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WsConfig {
+    /// Largest message a client may send; a larger one closes the socket with 1009 [bytes].
+    pub max_message_bytes: usize,
+    /// Messages a client may send per second (bursts of twice as many); more close the
+    /// socket with 1008 [1/s].
+    pub messages_per_s: u32,
+    /// The server pings this often and drops a client silent for two intervals [ms].
+    pub ping_ms: u64,
+}
+
+impl Default for WsConfig {
+    fn default() -> Self {
+        Self {
+            max_message_bytes: 16 * 1024,
+            messages_per_s: 50,
+            ping_ms: 10_000,
+        }
+    }
 }
 
 impl Config {
@@ -177,7 +202,23 @@ impl Config {
             demo_products: parse(&get, "TILLWAY_DEMO_PRODUCTS", 0)?,
             label_layouts,
             trust: trust_config(&get)?,
+            ws: WsConfig {
+                max_message_bytes: parse(
+                    &get,
+                    "TILLWAY_WS_MAX_MESSAGE_BYTES",
+                    WsConfig::default().max_message_bytes,
+                )?,
+                messages_per_s: parse(
+                    &get,
+                    "TILLWAY_WS_MESSAGES_PER_S",
+                    WsConfig::default().messages_per_s,
+                )?,
+                ping_ms: parse(&get, "TILLWAY_WS_PING_MS", WsConfig::default().ping_ms)?,
+            },
         };
+        positive("TILLWAY_WS_MAX_MESSAGE_BYTES", cfg.ws.max_message_bytes)?;
+        positive("TILLWAY_WS_MESSAGES_PER_S", cfg.ws.messages_per_s as usize)?;
+        positive("TILLWAY_WS_PING_MS", cfg.ws.ping_ms as usize)?;
         positive(
             "TILLWAY_DB_MAX_CONNECTIONS",
             cfg.db_max_connections as usize,
