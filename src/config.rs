@@ -78,6 +78,9 @@ pub struct Config {
     /// The WebSockets' limits and keepalive (`TILLWAY_WS_MAX_MESSAGE_BYTES`,
     /// `TILLWAY_WS_MESSAGES_PER_S`, `TILLWAY_WS_PING_MS`).
     pub ws: WsConfig,
+    /// `TILLWAY_AUDIT_RULES`: the till audit's rules as JSON (see `domain::audit`; missing
+    /// fields take their defaults).
+    pub audit_rules: crate::domain::audit::AuditRules,
 }
 
 /// Logins, origins and abuse limits.
@@ -166,6 +169,16 @@ impl Config {
                 reason: e.to_string(),
             })?,
         };
+        let audit_rules = match get("TILLWAY_AUDIT_RULES").as_deref().map(str::trim) {
+            None | Some("") => crate::domain::audit::AuditRules::default(),
+            Some(json) => {
+                crate::domain::audit::AuditRules::from_json(json).map_err(|e| ConfigError {
+                    key: "TILLWAY_AUDIT_RULES",
+                    value: json.to_owned(),
+                    reason: e.to_string(),
+                })?
+            }
+        };
         let cfg = Self {
             bind: parse(
                 &get,
@@ -215,6 +228,7 @@ impl Config {
                 )?,
                 ping_ms: parse(&get, "TILLWAY_WS_PING_MS", WsConfig::default().ping_ms)?,
             },
+            audit_rules,
         };
         positive("TILLWAY_WS_MAX_MESSAGE_BYTES", cfg.ws.max_message_bytes)?;
         positive("TILLWAY_WS_MESSAGES_PER_S", cfg.ws.messages_per_s as usize)?;
@@ -465,6 +479,17 @@ mod tests {
         assert!(e.key.contains("TILLWAY_ALLOWED_ORIGINS"));
         let e = with(&[("TILLWAY_MAX_IN_FLIGHT", "0")]).err().unwrap();
         assert_eq!(e.key, "TILLWAY_MAX_IN_FLIGHT");
+    }
+
+    #[test]
+    fn audit_rules_are_read_and_checked() {
+        let c = with(&[("TILLWAY_AUDIT_RULES", r#"{"sample_items":5}"#)]).unwrap();
+        assert_eq!(c.audit_rules.sample_items, 5);
+        assert_eq!(c.audit_rules.voids_from, 1);
+        let e = with(&[("TILLWAY_AUDIT_RULES", r#"{"risk_prefixes":["x"]}"#)])
+            .err()
+            .unwrap();
+        assert_eq!(e.key, "TILLWAY_AUDIT_RULES");
     }
 
     #[test]
