@@ -453,3 +453,140 @@ async fn sessions_expire_and_their_guards_fire() {
     // An expired session gives a cancelled guard at once.
     assert!(app.state.auth_guard(&session).is_cancelled());
 }
+
+on_both!(open_websockets_close_with_4401_when_their_credential_ends);
+
+/// Reads until the server closes; its close code (`None`: no close within 15 s).
+async fn close_code<S>(ws: &mut S) -> Option<u16>
+where
+    S: futures::Stream<
+            Item = Result<
+                tokio_tungstenite::tungstenite::Message,
+                tokio_tungstenite::tungstenite::Error,
+            >,
+        > + Unpin,
+{
+    use futures::StreamExt;
+    use tokio_tungstenite::tungstenite::Message;
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(15);
+    loop {
+        match tokio::time::timeout_at(deadline, ws.next()).await {
+            Ok(Some(Ok(Message::Close(frame)))) => return frame.map(|f| u16::from(f.code)),
+            Ok(Some(Ok(_))) => continue,
+            _ => return None,
+        }
+    }
+}
+
+async fn open_ws(
+    app: &TestApp,
+    path: &str,
+    header: (&'static str, String),
+) -> tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>> {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let mut req = format!("ws://{}{path}", app.addr)
+        .into_client_request()
+        .unwrap();
+    req.headers_mut()
+        .insert(header.0, header.1.parse().unwrap());
+    let (ws, res) = tokio_tungstenite::connect_async(req)
+        .await
+        .unwrap_or_else(|e| panic!("{path}: {e}"));
+    assert_eq!(res.status(), 101);
+    ws
+}
+
+async fn open_websockets_close_with_4401_when_their_credential_ends(app: TestApp) {
+    let admin = app.admin();
+    // A dashboard on a login session (cookie), closed by logout.
+    let secret = login(&app).await;
+    let mut dash = open_ws(
+        &app,
+        "/api/v1/dashboard/ws",
+        ("cookie", format!("tillway_session={secret}")),
+    )
+    .await;
+    let r = app
+        .call("DELETE", "/api/v1/sessions/current", Some(&secret), None)
+        .await;
+    assert_eq!(r.status, 204);
+    assert_eq!(
+        close_code(&mut dash).await,
+        Some(4401),
+        "logout closes the dashboard"
+    );
+
+    // A trolley's socket, closed by rotating its token; another trolley's stays open.
+    let r = app
+        .post(
+            "/api/v1/devices",
+            &admin,
+            json!({"role": "trolley", "trolley": 7}),
+        )
+        .await;
+    let id = r.body["id"].as_i64().unwrap();
+    let token = r.body["token"].as_str().unwrap().to_owned();
+    let mut own = open_ws(
+        &app,
+        "/api/v1/trolleys/7/ws",
+        ("authorization", format!("Bearer {token}")),
+    )
+    .await;
+    let mut other = open_ws(
+        &app,
+        "/api/v1/trolleys/8/ws",
+        ("authorization", format!("Bearer {}", app.trolley(8))),
+    )
+    .await;
+    let r = app
+        .call(
+            "POST",
+            &format!("/api/v1/devices/{id}/rotate"),
+            Some(&admin),
+            None,
+        )
+        .await;
+    assert_eq!(r.status, 200);
+    assert_eq!(
+        close_code(&mut own).await,
+        Some(4401),
+        "rotation closes the socket"
+    );
+
+    // A cashier-token dashboard, closed by revoking the device.
+    let r = app
+        .post("/api/v1/devices", &admin, json!({"role": "cashier"}))
+        .await;
+    let id = r.body["id"].as_i64().unwrap();
+    let token = r.body["token"].as_str().unwrap().to_owned();
+    let mut dash = open_ws(
+        &app,
+        "/api/v1/dashboard/ws",
+        ("authorization", format!("Bearer {token}")),
+    )
+    .await;
+    let r = app
+        .call(
+            "DELETE",
+            &format!("/api/v1/devices/{id}"),
+            Some(&admin),
+            None,
+        )
+        .await;
+    assert_eq!(r.status, 204);
+    assert_eq!(
+        close_code(&mut dash).await,
+        Some(4401),
+        "revocation closes the socket"
+    );
+
+    {
+        use futures::SinkExt;
+        other
+            .send(tokio_tungstenite::tungstenite::Message::Ping(
+                vec![1].into(),
+            ))
+            .await
+            .expect("the bystander's socket is still open");
+    }
+}

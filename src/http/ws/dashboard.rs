@@ -44,11 +44,10 @@ pub(crate) async fn upgrade(
     let fleet = st.live.fleet()?.clone();
     let ws = super::accept(ws, &headers, &st.config.ws)?;
     let tasks = st.tasks.clone();
+    // Taken before the upgrade: a credential ended in between gives a cancelled guard.
+    let revoked = st.auth_guard(&allowed.0);
     Ok(ws.on_upgrade(move |socket| {
         tasks.track_future(async move {
-            // The trust engineer's `auth_guard(&allowed.0)` goes here when it lands.
-            let _principal = allowed.0;
-            let revoked = CancellationToken::new();
             let Session {
                 writer,
                 control,

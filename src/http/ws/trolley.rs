@@ -110,6 +110,8 @@ pub(crate) async fn upgrade(
     let feed = fleet.feed(n).map_err(fleet_error)?;
     let ws = super::accept(ws, &headers, &st.config.ws)?;
     let tasks = st.tasks.clone();
+    // Taken before the upgrade: a credential ended in between gives a cancelled guard.
+    let revoked = st.auth_guard(&access.principal);
     Ok(ws.on_upgrade(move |socket| {
         tasks.track_future(async move {
             let (ticket, replaced) = conns.claim(n);
@@ -118,8 +120,6 @@ pub(crate) async fn upgrade(
                 return;
             }
             tracing::info!(trolley.id = n, "trolley socket open");
-            // The trust engineer's `auth_guard(&principal)` goes here when it lands.
-            let revoked = CancellationToken::new();
             let Session {
                 writer,
                 control,
