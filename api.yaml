@@ -12,7 +12,14 @@ info:
     `x-trolley-bound: true` means scanner and trolley tokens only for their own `{n}`.
     Authorisation (401, then 403, then an unknown trolley's 404) is decided before the body
     is read. Money is integer minor units of the store currency.
-    Request bodies are limited to 64 KiB (413), except the CSV import (32 MiB by default).
+    Request bodies are limited to 64 KiB (413), except the CSV import (32 MiB by default),
+    and JSON bodies to 32 levels of nesting (400).
+    A cashier may also log in with a password (`POST /api/v1/sessions`): the session works
+    wherever a cashier token does, by the `tillway_session` cookie or as a bearer token
+    (`tws_…`). A write carrying that cookie, and every WebSocket upgrade, from a foreign
+    `Origin` is 403. Every caller is limited to `TILLWAY_DEVICE_RATE_PER_S` requests a second
+    (429 with `Retry-After`); past `TILLWAY_MAX_IN_FLIGHT` requests at once the server answers
+    503 with `Retry-After` at once instead of queueing.
 servers:
   - url: http://127.0.0.1:8080
 security:
@@ -45,6 +52,7 @@ paths:
                 required: [status]
                 properties:
                   status: { const: ok }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/ready:
     get:
       tags: [operations]
@@ -82,6 +90,7 @@ paths:
           content:
             text/plain:
               schema: { type: string }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api.yaml:
     get:
       tags: [operations]
@@ -94,6 +103,7 @@ paths:
           content:
             application/yaml:
               schema: { type: string }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/trolleys:
     post:
@@ -128,6 +138,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/devices:
@@ -163,6 +174,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/devices/{id}:
     parameters:
@@ -181,6 +193,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/products:
@@ -216,6 +229,7 @@ paths:
                   next_cursor: { type: [string, "null"] }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/products/import:
     post:
@@ -266,6 +280,7 @@ paths:
                           properties:
                             line: { type: integer, minimum: 1 }
                             reason: { type: string }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/products/{gtin}:
     parameters:
@@ -288,6 +303,8 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     put:
       tags: [catalogue]
       summary: Create or replace a product (admin).
@@ -315,6 +332,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
     delete:
       tags: [catalogue]
@@ -327,6 +345,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/codes/{code}:
@@ -360,6 +379,8 @@ paths:
           content:
             application/problem+json:
               schema: { $ref: "#/components/schemas/Problem" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/trolleys/{n}/bill:
     parameters:
@@ -381,6 +402,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/scans:
     parameters:
@@ -426,6 +448,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/voids:
     parameters:
@@ -464,6 +487,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/checkout:
     parameters:
@@ -491,6 +515,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/simulations:
@@ -532,6 +557,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/map:
@@ -548,6 +574,8 @@ paths:
               schema: { $ref: "#/components/schemas/MapVersion" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     put:
       tags: [map]
       summary: Replace the store map (admin).
@@ -578,6 +606,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/map.svg:
     get:
@@ -597,6 +626,8 @@ paths:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   # -- cashier dashboard (issue 5): audit, bill log, cashier voids --
   /api/v1/trolleys/{n}/audit:
     parameters:
@@ -621,6 +652,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/log:
     parameters:
@@ -644,6 +676,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/cashier-voids:
     parameters:
@@ -684,6 +717,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   # -- end of the cashier dashboard block --
 
@@ -724,6 +758,7 @@ paths:
               schema: { $ref: "#/components/schemas/NewSession" }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/CrossOrigin" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
@@ -759,6 +794,7 @@ paths:
             Set-Cookie:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/CrossOrigin" }
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/cashiers/{username}:
@@ -1328,7 +1364,9 @@ components:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }
     Unavailable:
-      description: The database cannot take the request now; retry.
+      description: |
+        The database cannot take the request now, or the server is handling as many requests
+        as `TILLWAY_MAX_IN_FLIGHT` allows (then with `Retry-After`); retry.
       content:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }
@@ -1339,6 +1377,14 @@ components:
       headers:
         Retry-After:
           schema: { type: integer, minimum: 1 }
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    CrossOrigin:
+      description: |
+        A request carrying the session cookie (and no `Authorization`) with an unsafe method,
+        or a WebSocket upgrade, whose `Origin` is neither this server's nor in
+        `TILLWAY_ALLOWED_ORIGINS`.
       content:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }

@@ -31,6 +31,11 @@ where
             return Err(JsonRejection::from(MissingJsonContentType::default()).into());
         }
         let bytes = Bytes::from_request(req, state).await?;
+        if nesting_depth(&bytes) > MAX_JSON_DEPTH {
+            return Err(ApiError::BadRequest(format!(
+                "the JSON body is nested deeper than {MAX_JSON_DEPTH} levels"
+            )));
+        }
         match axum::Json::<T>::from_bytes(&bytes) {
             Ok(axum::Json(value)) => Ok(Self(value)),
             Err(rejection @ JsonRejection::JsonDataError(_)) => {
@@ -43,6 +48,38 @@ where
             Err(rejection) => Err(rejection.into()),
         }
     }
+}
+
+/// Deepest nesting of arrays and objects a JSON body may have (a store map needs about 5).
+/// serde_json's own limit is 128; a deep body costs stack in every recursive pass over it.
+pub const MAX_JSON_DEPTH: usize = 32;
+
+/// The deepest nesting of `[`/`{` in `bytes`, outside strings; one pass, no allocation.
+/// Malformed JSON gets a number too; the parser refuses it afterwards.
+fn nesting_depth(bytes: &[u8]) -> usize {
+    let (mut depth, mut deepest) = (0usize, 0usize);
+    let (mut in_string, mut escaped) = (false, false);
+    for &b in bytes {
+        if in_string {
+            match (escaped, b) {
+                (true, _) => escaped = false,
+                (false, b'\\') => escaped = true,
+                (false, b'"') => in_string = false,
+                _ => {}
+            }
+            continue;
+        }
+        match b {
+            b'"' => in_string = true,
+            b'[' | b'{' => {
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            b']' | b'}' => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    deepest
 }
 
 /// `application/json` or any `application/*+json`, as `axum::Json` accepts.
@@ -157,6 +194,17 @@ mod tests {
         assert!(!integral_floats_to_integers(&mut plain));
         let mut huge = serde_json::json!(1e300);
         assert!(!integral_floats_to_integers(&mut huge));
+    }
+
+    #[test]
+    fn nesting_is_counted_outside_strings() {
+        assert_eq!(nesting_depth(b"{}"), 1);
+        assert_eq!(nesting_depth(br#"{"a":[1,{"b":[]}]}"#), 4);
+        assert_eq!(nesting_depth(br#"{"a":"[[[[{{{{\"[["}"#), 1);
+        assert_eq!(nesting_depth(br#"["\\",[[]]]"#), 3);
+        assert_eq!(nesting_depth(b"42"), 0);
+        let deep = "[".repeat(33) + &"]".repeat(33);
+        assert_eq!(nesting_depth(deep.as_bytes()), 33);
     }
 
     #[test]

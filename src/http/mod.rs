@@ -13,6 +13,7 @@ pub mod extract;
 pub mod health;
 pub mod map;
 pub mod products;
+pub mod security;
 pub mod sessions;
 pub mod simulations;
 pub mod ws;
@@ -74,6 +75,24 @@ pub fn router(state: AppState) -> Router {
         ))
         // Outside the timeout, so its bare 503 becomes problem+json too.
         .layer(middleware::from_fn(problem_for_bare_errors))
+        // --- trust (issue 6): Origin check, in-flight limit, CORS, security headers ---
+        .layer(middleware::from_fn_with_state(
+            cfg.clone(),
+            security::check_origin,
+        ))
+        .layer(
+            tower::ServiceBuilder::new()
+                .layer(axum::error_handling::HandleErrorLayer::new(
+                    security::overloaded,
+                ))
+                .layer(tower::load_shed::LoadShedLayer::new())
+                .layer(tower::limit::GlobalConcurrencyLimitLayer::new(
+                    cfg.trust.max_in_flight,
+                )),
+        )
+        .layer(tower::util::option_layer(security::cors(&cfg.trust)))
+        .layer(middleware::from_fn(security::security_headers))
+        // --- end of the trust block ---
         .layer(middleware::from_fn_with_state(
             state.metrics.clone(),
             record_metrics,

@@ -12,5 +12,7 @@ mod devices;
 mod health;
 mod map;
 mod products;
+mod security;
 mod sessions;
 mod simulations;
+mod slow_clients;
