@@ -259,6 +259,7 @@ impl Fleet {
                 trolley: n,
                 pos: start,
                 vel: Vector2::zeros(),
+                trail: None,
             });
             reg.insert(
                 n,

@@ -283,19 +283,24 @@ impl TrolleyTask {
             // trolley is at its step at once: its reported pose lags a round trip behind, and
             // neighbours planning against that lagging pose stepped into the gap (measured:
             // 7 cm overlaps with 30 device-driven trolleys in tests/api/ws.rs).
-            let (board_pos, board_vel) = if !dev.connected {
-                (Point2::new(pose.x, pose.y), vel)
+            // It is also on the board at that reported pose (its trail) until it arrives: a
+            // neighbour behind it planned against the waypoint alone and stepped into the
+            // device itself (measured: 6 cm overlaps under load in the same test).
+            let (board_pos, board_vel, trail) = if !dev.connected {
+                (Point2::new(pose.x, pose.y), vel, None)
             } else if !stopped && mode == DriveMode::Moving {
-                (target, vel)
+                (target, vel, Some(Point2::new(pose.x, pose.y)))
             } else {
                 let h = pose.heading_rad;
                 let v = if stopped { 0.0 } else { pose.speed_mps };
                 (
                     Point2::new(pose.x, pose.y),
                     Vector2::new(h.cos(), h.sin()) * v,
+                    None,
                 )
             };
-            self.board.set(self.idx, board_pos, board_vel);
+            self.board
+                .set_with_trail(self.idx, board_pos, board_vel, trail);
             let changed = mode != last_mode || matches!(mode, DriveMode::Moving);
             last_mode = mode;
             if changed {

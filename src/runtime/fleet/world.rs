@@ -249,7 +249,13 @@ pub struct BoardEntry {
     pub pos: Point2<Real>,
     /// Velocity [m/s].
     pub vel: Vector2<Real>,
+    /// Where a device-driven trolley last said it was while it drives to `pos` (its waypoint):
+    /// the device is somewhere between the two, so neighbours keep clear of both [m].
+    pub trail: Option<Point2<Real>>,
 }
+
+/// A trail closer than this to the board position adds nothing [m].
+const TRAIL_MIN_M: Real = 0.005;
 
 /// Latest pose of every trolley, shared by all tasks (one slot per trolley).
 #[derive(Debug, Default)]
@@ -266,12 +272,25 @@ impl Board {
         v.len() - 1
     }
 
-    /// Updates a trolley's slot.
+    /// Updates a trolley's slot (a trolley that is where the board says: no trail).
     pub fn set(&self, idx: usize, pos: Point2<Real>, vel: Vector2<Real>) {
+        self.set_with_trail(idx, pos, vel, None);
+    }
+
+    /// Updates a trolley's slot; `trail` is its device's last reported position while it is
+    /// still on its way to `pos`.
+    pub fn set_with_trail(
+        &self,
+        idx: usize,
+        pos: Point2<Real>,
+        vel: Vector2<Real>,
+        trail: Option<Point2<Real>>,
+    ) {
         let mut v = self.entries.write().unwrap_or_else(|p| p.into_inner());
         if let Some(e) = v.get_mut(idx) {
             e.pos = pos;
             e.vel = vel;
+            e.trail = trail;
         }
     }
 
@@ -293,7 +312,9 @@ impl Board {
     }
 
     /// Pushes the other trolleys within `range` of `at` onto `out`, as moving obstacles
-    /// predicted `dt_s` ahead.
+    /// predicted `dt_s` ahead. A device-driven trolley on its way to its waypoint is pushed
+    /// twice, at the waypoint and at its last reported position (its trail), both moving with
+    /// its velocity: the device is somewhere between them, a round trip behind the plan.
     pub fn neighbours(
         &self,
         me: usize,
@@ -309,14 +330,19 @@ impl Board {
             if i == me || (e.pos - at).norm_squared() > r2 {
                 continue;
             }
-            if let Ok(shape) = Obstacle::circle([0.0, 0.0], radius) {
-                out.push(MovingObstacle::new(
-                    shape,
-                    e.pos.coords,
-                    e.pos.coords + e.vel * dt_s,
-                    e.vel,
-                    ObstacleKind::Trolley,
-                ));
+            let trail = e
+                .trail
+                .filter(|t| (t - e.pos).norm_squared() > TRAIL_MIN_M * TRAIL_MIN_M);
+            for p in std::iter::once(e.pos).chain(trail) {
+                if let Ok(shape) = Obstacle::circle([0.0, 0.0], radius) {
+                    out.push(MovingObstacle::new(
+                        shape,
+                        p.coords,
+                        p.coords + e.vel * dt_s,
+                        e.vel,
+                        ObstacleKind::Trolley,
+                    ));
+                }
             }
         }
     }
