@@ -167,11 +167,15 @@ impl Application {
             }
         });
         let router = crate::http::router(state.clone());
-        // With the peer address, for the per-address login limit.
-        let router = router.into_make_service_with_connect_info::<SocketAddr>();
-        axum::serve(self.listener, router)
-            .with_graceful_shutdown(token.clone().cancelled_owned())
-            .await?;
+        // Not axum::serve: it cannot set a header read timeout (see http::serve). The peer
+        // address goes into every request, for the per-address login limit.
+        crate::http::serve::serve(
+            self.listener,
+            router,
+            state.config.trust.header_read_timeout,
+            token.clone(),
+        )
+        .await;
         token.cancel();
         tracing::info!("shutdown: HTTP drained, flushing the bill writer");
         state.bills.close().await;

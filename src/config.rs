@@ -108,6 +108,9 @@ pub struct TrustConfig {
     /// `TILLWAY_MAX_IN_FLIGHT`: requests handled at once; more are refused with 503 at once
     /// (default 1024).
     pub max_in_flight: usize,
+    /// `TILLWAY_HEADER_READ_TIMEOUT_MS`: a connection whose request headers are not all in
+    /// within this is closed (slowloris; also the keep-alive idle limit) (default 30000).
+    pub header_read_timeout: Duration,
 }
 
 /// Limits and keepalive of every WebSocket (trolley, dashboard, display).
@@ -358,7 +361,16 @@ fn trust_config(get: &impl Fn(&str) -> Option<String>) -> Result<TrustConfig, Co
         cors_origins: origins("TILLWAY_CORS_ORIGINS"),
         device_rate_per_s: parse(get, "TILLWAY_DEVICE_RATE_PER_S", 500)?,
         max_in_flight: parse(get, "TILLWAY_MAX_IN_FLIGHT", 1024)?,
+        header_read_timeout: Duration::from_millis(parse(
+            get,
+            "TILLWAY_HEADER_READ_TIMEOUT_MS",
+            30_000,
+        )?),
     };
+    positive(
+        "TILLWAY_HEADER_READ_TIMEOUT_MS",
+        cfg.header_read_timeout.as_millis() as usize,
+    )?;
     positive(
         "TILLWAY_SESSION_TTL_MS",
         cfg.session_ttl.as_millis() as usize,

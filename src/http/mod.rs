@@ -14,6 +14,7 @@ pub mod health;
 pub mod map;
 pub mod products;
 pub mod security;
+pub mod serve;
 pub mod sessions;
 pub mod simulations;
 pub mod ws;

@@ -2,19 +2,50 @@
 //! byte every 100 ms, others send requests and never read the answers, while normal clients
 //! are answered as usual.
 //!
-//! What bounds a slowloris today: each connection is its own task, so it costs the others
-//! nothing but a socket and a small buffer. `axum::serve` sets no timer on hyper, so hyper's
-//! `header_read_timeout` is off: a connection that never finishes its headers stays open
-//! until the client goes away (README, Security).
+//! Each connection is its own task, so a slow one costs the others nothing but a socket and a
+//! small buffer; and a connection whose headers are not all in within
+//! `TILLWAY_HEADER_READ_TIMEOUT_MS` is closed (`http::serve`; `axum::serve` cannot do that).
 
 use std::time::Duration;
 
-use tokio::io::AsyncWriteExt;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
 use crate::helpers::{TestApp, on_both};
 
-on_both!(slow_and_stuck_clients_do_not_delay_the_others);
+on_both!(
+    slow_and_stuck_clients_do_not_delay_the_others,
+    unfinished_headers_are_cut_off_after_the_header_read_timeout,
+);
+
+async fn unfinished_headers_are_cut_off_after_the_header_read_timeout(app: TestApp) {
+    let db = app.stop().await;
+    let app = TestApp::start_on(db, &[("TILLWAY_HEADER_READ_TIMEOUT_MS", "1000")]).await;
+    let mut s = TcpStream::connect(app.addr).await.unwrap();
+    let started = tokio::time::Instant::now();
+    s.write_all(b"GET /api/v1/health HTTP/1.1\r\nHost: x\r\nX-Slow: ")
+        .await
+        .unwrap();
+    let mut buf = [0u8; 1024];
+    let closed = tokio::time::timeout(Duration::from_secs(15), async {
+        loop {
+            match s.read(&mut buf).await {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {}
+            }
+        }
+    })
+    .await;
+    let took = started.elapsed();
+    assert!(closed.is_ok(), "the connection was still open after 15 s");
+    assert!(
+        took >= Duration::from_millis(900),
+        "closed too early: {took:?}"
+    );
+    // A complete request on another connection is served as usual.
+    let r = app.call("GET", "/api/v1/health", None, None).await;
+    assert_eq!(r.status, 200);
+}
 
 async fn slow_and_stuck_clients_do_not_delay_the_others(app: TestApp) {
     let addr = app.addr;
