@@ -16,4 +16,5 @@ pub mod live;
 pub mod map;
 pub mod seed;
 pub mod sessions;
+pub mod shop;
 pub mod simulations;

@@ -176,6 +176,9 @@ impl TestApp {
             db.data_dir.path().display().to_string(),
         );
         env.insert("TILLWAY_SHUTDOWN_GRACE_MS".into(), "2000".into());
+        // Deterministic tests: no simulated shoppers or cashier (a test may turn them on).
+        env.insert("TILLWAY_SIM_SHOPPERS".into(), "0".into());
+        env.insert("TILLWAY_SIM_CASHIER".into(), "0".into());
         for (k, v) in extra {
             env.insert((*k).into(), (*v).into());
         }
@@ -437,6 +440,14 @@ impl Contract {
             "{method} {template}: an accepted body breaks the request schema:\n{}\nbody: {body}",
             errors.join("\n")
         );
+    }
+
+    /// What is wrong with `value` under the schema at `pointer` (a JSON pointer into api.yaml).
+    pub fn errors_at(&self, pointer: &str, value: &Value) -> Vec<String> {
+        self.validator(pointer)
+            .iter_errors(value)
+            .map(|e| format!("{} at {}", e, e.instance_path()))
+            .collect()
     }
 
     fn validator(&self, pointer: &str) -> std::sync::Arc<jsonschema::Validator> {

@@ -279,14 +279,23 @@ impl TrolleyTask {
                     }
                 }
             };
-            let board_vel = if dev.connected {
-                let h = pose.heading_rad;
-                Vector2::new(h.cos(), h.sin()) * if stopped { 0.0 } else { pose.speed_mps }
+            // A device moving to its waypoint is on the board at the waypoint, as a simulated
+            // trolley is at its step at once: its reported pose lags a round trip behind, and
+            // neighbours planning against that lagging pose stepped into the gap (measured:
+            // 7 cm overlaps with 30 device-driven trolleys in tests/api/ws.rs).
+            let (board_pos, board_vel) = if !dev.connected {
+                (Point2::new(pose.x, pose.y), vel)
+            } else if !stopped && mode == DriveMode::Moving {
+                (target, vel)
             } else {
-                vel
+                let h = pose.heading_rad;
+                let v = if stopped { 0.0 } else { pose.speed_mps };
+                (
+                    Point2::new(pose.x, pose.y),
+                    Vector2::new(h.cos(), h.sin()) * v,
+                )
             };
-            self.board
-                .set(self.idx, Point2::new(pose.x, pose.y), board_vel);
+            self.board.set(self.idx, board_pos, board_vel);
             let changed = mode != last_mode || matches!(mode, DriveMode::Moving);
             last_mode = mode;
             if changed {
@@ -294,6 +303,7 @@ impl TrolleyTask {
                 let wp = Waypoint {
                     seq,
                     t_ms: now.saturating_duration_since(self.epoch).as_millis() as u64,
+                    t_us: unix_us(),
                     x: target.x,
                     y: target.y,
                     speed_mps: vel.norm(),
@@ -373,4 +383,11 @@ fn guard(view: &WorldView<'_>, here: Point2<Real>, to: Point2<Real>) -> bool {
             (m.surface_at(to, m.now).distance - r).min(m.surface_at(mid, m.now).distance - r);
         d_then >= 0.0 || d_then >= d_now
     })
+}
+
+/// Now [µs since the Unix epoch, system clock] (0 if the clock is before 1970).
+fn unix_us() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64)
 }
