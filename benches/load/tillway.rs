@@ -142,7 +142,10 @@ async fn start(
         "{} does not exist; run `cargo build --release` first",
         opts.server.display()
     );
-    let mut envs = Vec::new();
+    // A closed loop drives each scanner as fast as the server answers (~800 code lookups a
+    // second each on the quiet 2-core VM), past the default per-device limit of 500/s that
+    // a real scanner never nears: lift it, so the figures are the server's, limiter included.
+    let mut envs = vec![("TILLWAY_DEVICE_RATE_PER_S", "1000000".to_owned())];
     if backend == Backend::Postgres {
         let db = PgDb::create(&opts.postgres, "server").await?;
         envs.push(("DATABASE_URL", db.url.clone()));
