@@ -1215,13 +1215,13 @@ paths:
       - name: username
         in: path
         required: true
-        schema: { type: string }
+        schema: { type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$" }
     put:
       tags: [admin]
       summary: Create a cashier account or set its password (admin); ends its sessions.
       description: |
-        A username is 1–64 of letters, digits, `.`, `_`, `-`; a password 12–256 characters
-        (422 otherwise). Only an argon2id hash of the password is stored. Every session of the
+        A username is 1–64 of letters, digits, `.`, `_`, `-`, starting with a letter or digit; a
+        password 12–256 characters (422 otherwise). Only an argon2id hash of the password is stored. Every session of the
         account ends at once.
       operationId: setCashier
       x-roles: [admin]

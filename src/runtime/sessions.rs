@@ -83,9 +83,11 @@ impl std::fmt::Debug for Sessions {
     }
 }
 
-/// 422 unless `username` is 1–64 of `A–Z a–z 0–9 . _ -`.
+/// 422 unless `username` is 1–64 of `A–Z a–z 0–9 . _ -`, starting with a letter or digit
+/// (so never `.` or `..`, which no URL path can carry).
 pub fn check_username(username: &str) -> Result<(), ApiError> {
     let ok = (1..=64).contains(&username.len())
+        && username.as_bytes()[0].is_ascii_alphanumeric()
         && username
             .bytes()
             .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'));
@@ -93,7 +95,8 @@ pub fn check_username(username: &str) -> Result<(), ApiError> {
         Ok(())
     } else {
         Err(ApiError::Invalid(
-            "a username is 1 to 64 letters, digits, '.', '_' or '-'".into(),
+            "a username is 1 to 64 letters, digits, '.', '_' or '-', starting with a letter or digit"
+                .into(),
         ))
     }
 }
@@ -432,6 +435,7 @@ mod tests {
         assert!(check_username("cashier.2").is_ok());
         assert!(check_username("").is_err());
         assert!(check_username("a b").is_err());
+        assert!(check_username("..").is_err() && check_username(".x").is_err());
         assert!(check_username(&"a".repeat(65)).is_err());
         let p = random_password();
         assert_eq!(p.len(), 24);
