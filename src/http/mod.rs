@@ -15,6 +15,7 @@ pub mod live;
 pub mod map;
 pub mod products;
 pub mod security;
+pub mod serve;
 pub mod sessions;
 pub mod simulations;
 pub mod ws;
