@@ -80,6 +80,34 @@ pub struct Config {
     /// `TILLWAY_POSE_SAVE_MS`: how often moved trolleys' poses are saved for a restart
     /// (default 1000).
     pub pose_save: Duration,
+    /// The WebSockets' limits and keepalive (`TILLWAY_WS_MAX_MESSAGE_BYTES`,
+    /// `TILLWAY_WS_MESSAGES_PER_S`, `TILLWAY_WS_PING_MS`).
+    pub ws: WsConfig,
+    /// `TILLWAY_AUDIT_RULES`: the till audit's rules as JSON (see `domain::audit`; missing
+    /// fields take their defaults).
+    pub audit_rules: crate::domain::audit::AuditRules,
+}
+
+/// Limits and keepalive of every WebSocket (trolley, dashboard, display).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WsConfig {
+    /// Largest message a client may send; a larger one closes the socket with 1009 [bytes].
+    pub max_message_bytes: usize,
+    /// Messages a client may send per second (bursts of twice as many); more close the
+    /// socket with 1008 [1/s].
+    pub messages_per_s: u32,
+    /// The server pings this often and drops a client silent for two intervals [ms].
+    pub ping_ms: u64,
+}
+
+impl Default for WsConfig {
+    fn default() -> Self {
+        Self {
+            max_message_bytes: 16 * 1024,
+            messages_per_s: 50,
+            ping_ms: 10_000,
+        }
+    }
 }
 
 impl Config {
@@ -119,6 +147,16 @@ impl Config {
                 reason: e.to_string(),
             })?,
         };
+        let audit_rules = match get("TILLWAY_AUDIT_RULES").as_deref().map(str::trim) {
+            None | Some("") => crate::domain::audit::AuditRules::default(),
+            Some(json) => {
+                crate::domain::audit::AuditRules::from_json(json).map_err(|e| ConfigError {
+                    key: "TILLWAY_AUDIT_RULES",
+                    value: json.to_owned(),
+                    reason: e.to_string(),
+                })?
+            }
+        };
         let cfg = Self {
             bind: parse(
                 &get,
@@ -156,7 +194,24 @@ impl Config {
             label_layouts,
             sim: sim_config(&get)?,
             pose_save: Duration::from_millis(parse(&get, "TILLWAY_POSE_SAVE_MS", 1_000)?),
+            ws: WsConfig {
+                max_message_bytes: parse(
+                    &get,
+                    "TILLWAY_WS_MAX_MESSAGE_BYTES",
+                    WsConfig::default().max_message_bytes,
+                )?,
+                messages_per_s: parse(
+                    &get,
+                    "TILLWAY_WS_MESSAGES_PER_S",
+                    WsConfig::default().messages_per_s,
+                )?,
+                ping_ms: parse(&get, "TILLWAY_WS_PING_MS", WsConfig::default().ping_ms)?,
+            },
+            audit_rules,
         };
+        positive("TILLWAY_WS_MAX_MESSAGE_BYTES", cfg.ws.max_message_bytes)?;
+        positive("TILLWAY_WS_MESSAGES_PER_S", cfg.ws.messages_per_s as usize)?;
+        positive("TILLWAY_WS_PING_MS", cfg.ws.ping_ms as usize)?;
         positive(
             "TILLWAY_DB_MAX_CONNECTIONS",
             cfg.db_max_connections as usize,
@@ -341,6 +396,17 @@ mod tests {
         assert_eq!(e.key, "TILLWAY_LABEL_LAYOUTS");
         let e = with(&[("TILLWAY_CURRENCY", "euro")]).err().unwrap();
         assert_eq!(e.key, "TILLWAY_CURRENCY");
+    }
+
+    #[test]
+    fn audit_rules_are_read_and_checked() {
+        let c = with(&[("TILLWAY_AUDIT_RULES", r#"{"sample_items":5}"#)]).unwrap();
+        assert_eq!(c.audit_rules.sample_items, 5);
+        assert_eq!(c.audit_rules.voids_from, 1);
+        let e = with(&[("TILLWAY_AUDIT_RULES", r#"{"risk_prefixes":["x"]}"#)])
+            .err()
+            .unwrap();
+        assert_eq!(e.key, "TILLWAY_AUDIT_RULES");
     }
 
     #[test]

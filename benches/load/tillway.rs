@@ -142,7 +142,11 @@ async fn start(
         "{} does not exist; run `cargo build --release` first",
         opts.server.display()
     );
-    let mut envs = Vec::new();
+    // No living demo: simulated shoppers would check out (and freeze) the measured bills.
+    let mut envs = vec![
+        ("TILLWAY_SIM_SHOPPERS", "0".to_owned()),
+        ("TILLWAY_SIM_CASHIER", "0".to_owned()),
+    ];
     if backend == Backend::Postgres {
         let db = PgDb::create(&opts.postgres, "server").await?;
         envs.push(("DATABASE_URL", db.url.clone()));

@@ -6,6 +6,7 @@
 
 pub mod auth;
 pub mod bills;
+pub mod cashier;
 pub mod codes;
 pub mod devices;
 pub mod extract;
@@ -14,6 +15,7 @@ pub mod live;
 pub mod map;
 pub mod products;
 pub mod simulations;
+pub mod ws;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -63,6 +65,8 @@ pub fn router(state: AppState) -> Router {
         .merge(map::router())
         // The living store (engineer "live").
         .merge(live::router())
+        .merge(ws::router())
+        .merge(cashier::router())
         .fallback_service(ServeDir::new(static_dir()))
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(
