@@ -63,6 +63,401 @@ async fn postgres_sigkill_loses_no_acknowledged_scan() {
     crash_run("postgres", data.path(), Some(&pg.url)).await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sqlite_sigkill_keeps_queues_and_payments() {
+    let _one = ONE_AT_A_TIME.lock().await;
+    let data = tempfile::tempdir().expect("temp dir");
+    trips_run("sqlite", data.path(), None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_sigkill_keeps_queues_and_payments() {
+    let Some(pg) = PgDb::fresh().await else {
+        return;
+    };
+    let _one = ONE_AT_A_TIME.lock().await;
+    let data = tempfile::tempdir().expect("temp dir");
+    trips_run("postgres", data.path(), Some(&pg.url)).await;
+}
+
+/// Fast simulated time (trolleys reach their tills within seconds) and quick tills.
+const FAST: &[(&str, &str)] = &[
+    ("TILLWAY_SIM_SPEED", "10"),
+    ("TILLWAY_TICK_MS", "50"),
+    ("TILLWAY_POSE_SAVE_MS", "200"),
+];
+/// Trolleys sent to the tills (4 per till).
+const SHOPPERS: u32 = 12;
+
+async fn call(
+    http: &reqwest::Client,
+    method: reqwest::Method,
+    url: String,
+    token: &str,
+    body: Option<Value>,
+) -> Result<(u16, Value), String> {
+    let mut req = http.request(method, url).bearer_auth(token);
+    if let Some(b) = body {
+        req = req.json(&b);
+    }
+    let r = req.send().await.map_err(|e| e.to_string())?;
+    let status = r.status().as_u16();
+    let body = r.json::<Value>().await.map_err(|e| e.to_string())?;
+    Ok((status, body))
+}
+
+async fn get_ok(http: &reqwest::Client, base: &str, path: &str, token: &str) -> Value {
+    let (status, body) = timeout(
+        REQUEST_TIMEOUT,
+        call(
+            http,
+            reqwest::Method::GET,
+            format!("{base}{path}"),
+            token,
+            None,
+        ),
+    )
+    .await
+    .expect("answer in time")
+    .expect("answered");
+    assert_eq!(status, 200, "GET {path}: {body}");
+    body
+}
+
+/// `(open, serving, queue)` of every till.
+async fn queues(http: &reqwest::Client, base: &str, admin: &str) -> Vec<(bool, Value, Vec<u64>)> {
+    get_ok(http, base, "/api/v1/tills", admin)
+        .await
+        .as_array()
+        .expect("tills")
+        .iter()
+        .map(|t| {
+            let q = t["queue"]
+                .as_array()
+                .expect("queue")
+                .iter()
+                .map(|e| e["trolley"].as_u64().expect("trolley"))
+                .collect();
+            (t["open"].as_bool().expect("open"), t["serving"].clone(), q)
+        })
+        .collect()
+}
+
+/// One payment attempt.
+#[derive(Debug, Clone)]
+struct Payment {
+    till: u64,
+    body: Value,
+    outcome: Outcome,
+}
+
+/// One till's cashier: pays whoever is at the till, until the stop flag or no answer.
+async fn cashier(
+    http: reqwest::Client,
+    base: String,
+    admin: String,
+    till: u64,
+    acks: Arc<AtomicUsize>,
+    stop: Arc<AtomicBool>,
+) -> Vec<Payment> {
+    let mut out = Vec::new();
+    while !stop.load(Ordering::SeqCst) {
+        let Ok(Ok((200, t))) = timeout(
+            REQUEST_TIMEOUT,
+            call(
+                &http,
+                reqwest::Method::GET,
+                format!("{base}/api/v1/tills/{till}"),
+                &admin,
+                None,
+            ),
+        )
+        .await
+        else {
+            break;
+        };
+        let Some(n) = t["serving"].as_u64() else {
+            sleep(Duration::from_millis(50)).await;
+            continue;
+        };
+        let Ok(Ok((200, tr))) = timeout(
+            REQUEST_TIMEOUT,
+            call(
+                &http,
+                reqwest::Method::GET,
+                format!("{base}/api/v1/trolleys/{n}"),
+                &admin,
+                None,
+            ),
+        )
+        .await
+        else {
+            break;
+        };
+        if tr["phase"] != "at_till" {
+            sleep(Duration::from_millis(50)).await;
+            continue;
+        }
+        let Ok(Ok((200, bill))) = timeout(
+            REQUEST_TIMEOUT,
+            call(
+                &http,
+                reqwest::Method::GET,
+                format!("{base}/api/v1/trolleys/{n}/bill"),
+                &admin,
+                None,
+            ),
+        )
+        .await
+        else {
+            break;
+        };
+        let total = bill["total_minor"].as_i64().expect("total");
+        let body = json!({
+            "trolley": n, "method": "cash", "amount_minor": total,
+            "tendered_minor": total + 100,
+            "payment_id": format!("crash-pay-{}", bill["id"]),
+        });
+        let res = timeout(
+            REQUEST_TIMEOUT,
+            call(
+                &http,
+                reqwest::Method::POST,
+                format!("{base}/api/v1/tills/{till}/payments"),
+                &admin,
+                Some(body.clone()),
+            ),
+        )
+        .await;
+        let outcome = match res {
+            Ok(Ok((201, answer))) => Outcome::Acked(answer),
+            Ok(Ok((status, _))) => Outcome::Refused(status),
+            _ => Outcome::NoAnswer,
+        };
+        let dead = matches!(outcome, Outcome::NoAnswer);
+        if matches!(outcome, Outcome::Acked(_)) {
+            acks.fetch_add(1, Ordering::SeqCst);
+        }
+        out.push(Payment {
+            till,
+            body,
+            outcome,
+        });
+        if dead {
+            break;
+        }
+    }
+    out
+}
+
+/// Trolleys queue at the three tills; a SIGKILL keeps every queue in order; cashiers then pay
+/// concurrently and a second SIGKILL mid-payments loses no acknowledged payment and doubles
+/// no retried one.
+async fn trips_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
+    let codes = plain_codes();
+    let http = reqwest::Client::builder()
+        .timeout(REQUEST_TIMEOUT)
+        .build()
+        .expect("http client");
+    let mut server = Server::start_with(data_dir, database_url, FAST).await;
+    let creds = server.credentials();
+    let admin = creds["admin"].as_str().expect("admin token").to_owned();
+    // 1. Fill and check out trolleys 1..=12, in a mixed order.
+    let order: Vec<u32> = (1..=SHOPPERS).map(|i| (i * 5) % SHOPPERS + 1).collect();
+    for &n in &order {
+        let token = scanner_token(&creds, n);
+        for i in 0..3 {
+            let (code, _) = &codes[(n as usize * 3 + i) % codes.len()];
+            let (status, body) = call(
+                &http,
+                reqwest::Method::POST,
+                format!("{}/api/v1/trolleys/{n}/bill/scans", server.base),
+                &token,
+                Some(json!({"scan_id": format!("q-{n}-{i}"), "code": code})),
+            )
+            .await
+            .expect("scan answered");
+            assert_eq!(status, 201, "{engine}: scan: {body}");
+        }
+        let (status, body) = call(
+            &http,
+            reqwest::Method::POST,
+            format!("{}/api/v1/trolleys/{n}/checkout", server.base),
+            &token,
+            None,
+        )
+        .await
+        .expect("checkout answered");
+        assert_eq!(status, 200, "{engine}: checkout of {n}: {body}");
+    }
+    // Without payments the queues settle: the heads enter their tills, the rest wait.
+    let mut before = queues(&http, &server.base, &admin).await;
+    let settled = timeout(PHASE_TIMEOUT, async {
+        loop {
+            sleep(Duration::from_millis(1_500)).await;
+            let now = queues(&http, &server.base, &admin).await;
+            let heads_in = now.iter().all(|(_, s, q)| s.is_u64() || q.is_empty());
+            if now == before && heads_in {
+                return now;
+            }
+            before = now;
+        }
+    })
+    .await
+    .expect("the queues settle");
+    let queued: usize = settled.iter().map(|(_, _, q)| q.len()).sum();
+    assert!(
+        queued >= 6,
+        "{engine}: only {queued} trolleys queued: {settled:?}"
+    );
+    let status = server.sigkill().expect("the server was running");
+    assert_eq!(status.signal(), Some(9), "{status}");
+
+    // 2. Restart: every queued trolley is still queued, in the same order, at the same till.
+    let mut server = Server::start_with(data_dir, database_url, FAST).await;
+    let after = queues(&http, &server.base, &admin).await;
+    assert_eq!(
+        after, settled,
+        "{engine}: the queues after the SIGKILL are not the queues before it"
+    );
+    for (_, _, q) in &after {
+        for (i, n) in q.iter().enumerate() {
+            let t = get_ok(
+                &http,
+                &server.base,
+                &format!("/api/v1/trolleys/{n}"),
+                &admin,
+            )
+            .await;
+            assert_eq!(t["queue_position"], i as u64 + 1, "{engine}: {t}");
+            assert!(
+                matches!(t["phase"].as_str(), Some("queued" | "to_queue")),
+                "{engine}: {t}"
+            );
+        }
+    }
+    eprintln!("{engine}: {queued} queued trolleys kept their places across the SIGKILL");
+
+    // 3. Three cashiers pay concurrently; SIGKILL after a few acknowledged payments.
+    let kill_after = rand::random_range(2..6usize);
+    let acks = Arc::new(AtomicUsize::new(0));
+    let stop = Arc::new(AtomicBool::new(false));
+    let tasks: Vec<_> = (1..=3u64)
+        .map(|till| {
+            tokio::spawn(cashier(
+                http.clone(),
+                server.base.clone(),
+                admin.clone(),
+                till,
+                acks.clone(),
+                stop.clone(),
+            ))
+        })
+        .collect();
+    timeout(PHASE_TIMEOUT, async {
+        while acks.load(Ordering::SeqCst) < kill_after {
+            sleep(Duration::from_millis(2)).await;
+        }
+    })
+    .await
+    .unwrap_or_else(|_| {
+        panic!(
+            "{engine}: no {kill_after} payments in time:\n{}",
+            server.log()
+        )
+    });
+    let status = server.sigkill().expect("the server was running");
+    assert_eq!(status.signal(), Some(9), "{status}");
+    stop.store(true, Ordering::SeqCst);
+    let mut payments: Vec<Payment> = Vec::new();
+    for t in tasks {
+        let done = timeout(PHASE_TIMEOUT, t).await.expect("cashier ends");
+        payments.extend(done.expect("cashier does not panic"));
+    }
+    let acked: Vec<&Payment> = payments
+        .iter()
+        .filter(|p| matches!(p.outcome, Outcome::Acked(_)))
+        .collect();
+    let unexpected: Vec<_> = payments
+        .iter()
+        .filter(|p| matches!(p.outcome, Outcome::Refused(s) if s != 503))
+        .collect();
+    assert!(
+        unexpected.is_empty(),
+        "{engine}: payments refused: {unexpected:?}"
+    );
+    eprintln!(
+        "{engine}: killed after {} acknowledged payments of {} attempts",
+        acked.len(),
+        payments.len()
+    );
+
+    // 4. Restart: every acknowledged payment is on its paid bill once; retrying every
+    //    attempt (twice) answers the first answer and pays nothing twice.
+    let server = Server::start_with(data_dir, database_url, FAST).await;
+    for p in &acked {
+        let Outcome::Acked(answer) = &p.outcome else {
+            unreachable!()
+        };
+        let bill = get_ok(
+            &http,
+            &server.base,
+            &format!("/api/v1/bills/{}", answer["bill_id"]),
+            &admin,
+        )
+        .await;
+        assert_eq!(bill["state"], "paid", "{engine}: {bill}");
+        assert_eq!(
+            bill["payment"]["payment_id"], answer["payment_id"],
+            "{engine}"
+        );
+    }
+    let mut first: HashMap<String, Value> = HashMap::new();
+    for round in 1..=2 {
+        for p in &payments {
+            let id = p.body["payment_id"].as_str().expect("id").to_owned();
+            let (status, answer) = call(
+                &http,
+                reqwest::Method::POST,
+                format!("{}/api/v1/tills/{}/payments", server.base, p.till),
+                &admin,
+                Some(p.body.clone()),
+            )
+            .await
+            .expect("retry answered");
+            assert_eq!(status, 201, "{engine}: retry {round} of {id}: {answer}");
+            if let Outcome::Acked(original) = &p.outcome {
+                assert_eq!(&answer, original, "{engine}: retry of acknowledged {id}");
+            }
+            let was = first.entry(id.clone()).or_insert_with(|| answer.clone());
+            assert_eq!(&answer, was, "{engine}: retries of {id} differ");
+        }
+    }
+    // Each attempted payment paid exactly one bill, and no trolley's next bill was paid.
+    let mut bills = std::collections::HashSet::new();
+    for answer in first.values() {
+        assert!(
+            bills.insert(answer["bill_id"].clone()),
+            "{engine}: two payments on one bill"
+        );
+        let n = answer["trolley"].as_u64().expect("trolley");
+        let current = get_ok(
+            &http,
+            &server.base,
+            &format!("/api/v1/trolleys/{n}/bill"),
+            &admin,
+        )
+        .await;
+        assert_ne!(current["state"], "paid", "{engine}: {current}");
+        assert_ne!(current["id"], answer["bill_id"], "{engine}: {current}");
+    }
+    eprintln!(
+        "{engine}: {} payments recorded once each after the SIGKILL and two retries",
+        first.len()
+    );
+    drop(server);
+}
+
 /// What one scan request came back with.
 #[derive(Debug, Clone)]
 enum Outcome {
@@ -442,6 +837,15 @@ struct Server {
 impl Server {
     /// Starts the binary on a free port and waits until `/api/v1/ready` answers 200.
     async fn start(data_dir: &Path, database_url: Option<&str>) -> Server {
+        Self::start_with(data_dir, database_url, &[]).await
+    }
+
+    /// [`Server::start`] with extra settings.
+    async fn start_with(
+        data_dir: &Path,
+        database_url: Option<&str>,
+        extra: &[(&str, &str)],
+    ) -> Server {
         let bin = std::env::var_os("TILLWAY_BIN")
             .map(PathBuf::from)
             .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_tillway")));
@@ -456,9 +860,13 @@ impl Server {
             .env("TILLWAY_BIND", format!("127.0.0.1:{port}"))
             .env("TILLWAY_DATA_DIR", data_dir)
             .env("TILLWAY_DEMO", "1")
+            // No living demo: simulated shoppers would check out the bills being scanned.
+            .env("TILLWAY_SIM_SHOPPERS", "0")
+            .env("TILLWAY_SIM_CASHIER", "0")
             .env("RUST_LOG", "warn")
             .env_remove("TILLWAY_PUBLIC_URL")
             .env_remove("TILLWAY_DEMO_PRODUCTS")
+            .envs(extra.iter().copied())
             .stdin(Stdio::null())
             .stdout(log.try_clone().expect("log handle"))
             .stderr(log);
