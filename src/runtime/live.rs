@@ -280,7 +280,12 @@ async fn reconcile(fleet: &Fleet, db: &Db, bills: &Bills) -> anyhow::Result<()> 
 
 /// Saves every moved trolley's pose each `every`, and once more at shutdown.
 async fn save_poses(fleet: Fleet, db: Db, every: Duration, shutdown: CancellationToken) {
-    let mut last: std::collections::HashMap<u32, Pose> = std::collections::HashMap::new();
+    // Where they are now is where restore put them (or the bay): nothing to write yet. A
+    // write burst at start would also race the first requests for SQLite's write lock.
+    let mut last: std::collections::HashMap<u32, Pose> = match fleet.snapshot().await {
+        Ok(s) => s.trolleys.iter().map(|t| (t.number, t.pose)).collect(),
+        Err(_) => return,
+    };
     let mut tick = tokio::time::interval(every.max(Duration::from_millis(10)));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
