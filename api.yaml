@@ -492,8 +492,10 @@ paths:
         The trolley's button, its scanner, a cashier or an admin. The bill freezes (later scans
         and voids are 409), the open till with the earliest estimated finish is chosen and the
         trolley's trip starts (`to_queue`). Pressing it again answers the same bill and the
-        trolley's current till and queue position. An empty bill cannot be submitted (409);
-        neither can any bill while the store has no map (409).
+        trolley's current till and queue position (without `estimated_*`). An empty bill cannot
+        be submitted (409); neither can any bill while the store has no map (409). When no till
+        is open (or the trolley's previous trip is still running) the answer is 409 and the bill
+        stays `submitted`: pressing again queues it (so does a restart).
       operationId: checkout
       x-roles: [admin, cashier, scanner, trolley]
       x-trolley-bound: true
