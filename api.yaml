@@ -12,11 +12,19 @@ info:
     `x-trolley-bound: true` means scanner and trolley tokens only for their own `{n}`.
     Authorisation (401, then 403, then an unknown trolley's 404) is decided before the body
     is read. Money is integer minor units of the store currency.
-    Request bodies are limited to 64 KiB (413), except the CSV import (32 MiB by default).
+    Request bodies are limited to 64 KiB (413), except the CSV import (32 MiB by default),
+    and JSON bodies to 32 levels of nesting (400).
+    A cashier may also log in with a password (`POST /api/v1/sessions`): the session works
+    wherever a cashier token does, by the `tillway_session` cookie or as a bearer token
+    (`tws_…`). A write carrying that cookie, and every WebSocket upgrade, from a foreign
+    `Origin` is 403. Every caller is limited to `TILLWAY_DEVICE_RATE_PER_S` requests a second
+    (429 with `Retry-After`); past `TILLWAY_MAX_IN_FLIGHT` requests at once the server answers
+    503 with `Retry-After` at once instead of queueing.
 servers:
   - url: http://127.0.0.1:8080
 security:
   - bearer: []
+  - sessionCookie: []
 tags:
   - name: operations
   - name: admin
@@ -24,8 +32,9 @@ tags:
   - name: bills
   - name: planner
   - name: map
-  - name: live
+  - name: login
   - name: cashier
+  - name: live
 
 paths:
   /api/v1/health:
@@ -44,6 +53,7 @@ paths:
                 required: [status]
                 properties:
                   status: { const: ok }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/ready:
     get:
       tags: [operations]
@@ -81,6 +91,7 @@ paths:
           content:
             text/plain:
               schema: { type: string }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api.yaml:
     get:
       tags: [operations]
@@ -93,6 +104,7 @@ paths:
           content:
             application/yaml:
               schema: { type: string }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/trolleys:
     get:
@@ -145,6 +157,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/devices:
@@ -180,6 +193,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/devices/{id}:
     parameters:
@@ -198,6 +212,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/products:
@@ -233,6 +248,7 @@ paths:
                   next_cursor: { type: [string, "null"] }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/products/import:
     post:
@@ -283,6 +299,7 @@ paths:
                           properties:
                             line: { type: integer, minimum: 1 }
                             reason: { type: string }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/products/{gtin}:
     parameters:
@@ -305,6 +322,8 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     put:
       tags: [catalogue]
       summary: Create or replace a product (admin).
@@ -332,6 +351,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
     delete:
       tags: [catalogue]
@@ -344,6 +364,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/codes/{code}:
@@ -377,6 +398,8 @@ paths:
           content:
             application/problem+json:
               schema: { $ref: "#/components/schemas/Problem" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/trolleys/{n}/bill:
     parameters:
@@ -398,6 +421,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/scans:
     parameters:
@@ -443,6 +467,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/voids:
     parameters:
@@ -481,6 +506,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/checkout:
     parameters:
@@ -510,6 +536,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/simulations:
@@ -551,6 +578,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/map:
@@ -567,6 +595,8 @@ paths:
               schema: { $ref: "#/components/schemas/MapVersion" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     put:
       tags: [map]
       summary: Replace the store map (admin).
@@ -597,6 +627,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/map.svg:
     get:
@@ -616,6 +647,8 @@ paths:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   # -- cashier dashboard (issue 5): audit, bill log, cashier voids --
   /api/v1/trolleys/{n}/audit:
     parameters:
@@ -640,6 +673,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/log:
     parameters:
@@ -663,6 +697,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/cashier-voids:
     parameters:
@@ -703,8 +738,164 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   # -- end of the cashier dashboard block --
+
+  # --- WebSockets (engineer ws): upgrades here, every message under components/schemas Ws*,
+  # listed with an example each in the operation's x-websocket-messages.
+  /api/v1/trolleys/{n}/ws:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    get:
+      tags: [live]
+      summary: Trolley n's onboard computer (WebSocket; its own trolley token only).
+      description: |
+        JSON text frames, each with a `type`. On connect the server sends the trolley's current
+        `phase` and its latest `waypoint` (if any), then each new waypoint (latest wins: a slow
+        trolley skips stale ones, it never gets a backlog) and its `phase`, `call`, `stop` and
+        `resume` events in order; when its event stream lags, the missed events are replaced by
+        its current `phase`. `t_ms` is milliseconds since the fleet started; `t_us` is when the
+        planning task published the waypoint, microseconds since the Unix epoch on the server's
+        clock (for latency measurements on the same machine).
+
+        The trolley sends `pose` (while the socket is open its pose is the truth; a pose older
+        than `TILLWAY_POSE_STALE_MS` makes the server send `stop` and raise a `stale_pose` alert,
+        a fresh one `resume`), `obstacles` (what its sensors see; each message replaces the
+        previous one; at most 64 items, `ttl_ms` default 1000, at most 10000) and `button`:
+        `checkout` does what `POST /api/v1/trolleys/{n}/checkout` does (the trip's answer comes
+        as `phase` events; a refusal as an `error`), `help` raises a `help` alert on every
+        dashboard. A message the server cannot use is answered `{"type":"error","detail"}`.
+
+        Limits: messages larger than `TILLWAY_WS_MAX_MESSAGE_BYTES` close the socket with 1009;
+        more than `TILLWAY_WS_MESSAGES_PER_S` per second (bursts of twice as many) with 1008.
+        The server pings every `TILLWAY_WS_PING_MS` and drops a client silent for two intervals.
+        Close codes: 1001 server shutdown, 4401 the token was revoked, 4409 a newer socket of
+        the same trolley took over. While the socket is open the trolley counts as driven by
+        its device; when it closes, the server moves the trolley again.
+      operationId: trolleySocket
+      x-roles: [trolley]
+      x-trolley-bound: true
+      x-websocket-messages:
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsPhase" }
+          example: { type: phase, phase: queued, till: 2, queue_position: 3, slot: 2 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsWaypoint" }
+          example: { type: waypoint, seq: 12, t_ms: 1200, t_us: 1765629000123456, x: 10.5, y: 3.2, speed_mps: 1.0, mode: moving }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsTrolleyCall" }
+          example: { type: call, till: 2 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsStop" }
+          example: { type: stop }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsResume" }
+          example: { type: resume }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsError" }
+          example: { type: error, detail: "obstacle 0: radius_m must be above 0 and at most 5" }
+        - direction: client
+          schema: { $ref: "#/components/schemas/WsPose" }
+          example: { type: pose, x: 10.4, y: 3.1, heading_rad: 1.57, speed_mps: 0.8 }
+        - direction: client
+          schema: { $ref: "#/components/schemas/WsObstacles" }
+          example: { type: obstacles, items: [{ x: 12.0, y: 3.5, vx: -0.4, vy: 0.0, radius_m: 0.3, ttl_ms: 500 }] }
+        - direction: client
+          schema: { $ref: "#/components/schemas/WsButton" }
+          example: { type: button, button: checkout }
+      responses:
+        "101": { description: "Switching Protocols: the WebSocket is open." }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "426": { $ref: "#/components/responses/UpgradeRequired" }
+  /api/v1/dashboard/ws:
+    get:
+      tags: [live]
+      summary: The cashier dashboard's live store (WebSocket; cashier session, admin or cashier token).
+      description: |
+        First a `snapshot` (every trolley, till and bill with something on it), then the fleet's
+        events — `waypoint` (with the pose), `path` (the planned route ahead, on every new goal),
+        `phase`, `queue`, `alert`, `call`, `map` — and `bill` changes. A client that lags gets a
+        fresh `snapshot` instead of the events it missed, never a disconnect (only a client that
+        stops reading altogether is dropped, after a 10 s write timeout). The dashboard sends
+        nothing but pings and pongs; anything else is answered with an `error`. Same limits,
+        keepalive and close codes as the trolley socket; a browser `Origin` must be this server.
+      operationId: dashboardSocket
+      x-roles: [admin, cashier]
+      x-websocket-messages:
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsSnapshot" }
+          example:
+            type: snapshot
+            map_version: 1
+            trolleys:
+              - { number: 4, phase: queued, till: 2, queue_position: 3, slot: 2, pose: { x: 40.2, y: 6.0, heading_rad: 3.14, speed_mps: 0.0 }, lines: 12, device: false, stopped: false, path: [[40.2, 6.0], [38.0, 6.0]] }
+            tills:
+              - { id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4] }
+            bills:
+              - { trolley: 4, state: submitted, total_minor: 2397, item_count: 14 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsFleetWaypoint" }
+          example: { type: waypoint, trolley: 4, seq: 12, t_ms: 1200, t_us: 1765629000123456, x: 10.5, y: 3.2, speed_mps: 1.0, mode: moving, pose: { x: 10.4, y: 3.1, heading_rad: 1.57, speed_mps: 1.0 } }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsPath" }
+          example: { type: path, trolley: 4, points: [[10.4, 3.1], [20.0, 3.0], [40.0, 6.0]] }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsFleetPhase" }
+          example: { type: phase, trolley: 4, phase: queued, till: 2, queue_position: 3, slot: 2 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsQueue" }
+          example: { type: queue, id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4] }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsAlert" }
+          example: { type: alert, trolley: 4, kind: stale_pose }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsCall" }
+          example: { type: call, till: 2, trolley: 9 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsMap" }
+          example: { type: map, version: 2 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsBill" }
+          example: { type: bill, trolley: 4, state: open, total_minor: 2397, item_count: 14 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsError" }
+          example: { type: error, detail: "this socket takes no messages" }
+      responses:
+        "101": { description: "Switching Protocols: the WebSocket is open." }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "426": { $ref: "#/components/responses/UpgradeRequired" }
+  /api/v1/display/ws:
+    get:
+      tags: [live]
+      summary: The customer display board (WebSocket; no login; no prices, no names).
+      description: |
+        `board` (every till: whether it is open, the trolley it serves, the trolley numbers
+        queued, head first) on connect and after every queue change, and `call` when a cashier
+        calls a customer. Same limits, keepalive and close codes as the other sockets.
+      operationId: displaySocket
+      security: []
+      x-roles: []
+      x-websocket-messages:
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsBoard" }
+          example: { type: board, tills: [{ id: 1, name: "Till 1", open: true, serving: null, queue: [] }, { id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4] }] }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsCall" }
+          example: { type: call, till: 2, trolley: 9 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsError" }
+          example: { type: error, detail: "this socket takes no messages" }
+      responses:
+        "101": { description: "Switching Protocols: the WebSocket is open." }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "426": { $ref: "#/components/responses/UpgradeRequired" }
 
   # --- The living store (engineer "live"): trolleys and tills now, payments, obstacles, receipts.
   /api/v1/trolleys/{n}:
@@ -930,12 +1121,177 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
+  # --- Cashier login, accounts and token rotation (issue 6) ---
+  /api/v1/sessions:
+    post:
+      tags: [login]
+      summary: Log a cashier in with username and password.
+      description: |
+        Answers the session and sets the `tillway_session` cookie (`HttpOnly; SameSite=Strict;
+        Path=/; Max-Age` = the session lifetime, `TILLWAY_SESSION_TTL_MS`, default 12 h).
+        The session works wherever a cashier token does, by that cookie or by
+        `Authorization: Bearer <token>`. Wrong username or password: 401 (the same answer for
+        both). Failed logins are limited per account and per client address: past the limit
+        every attempt, right or wrong, is 429 with `Retry-After` until the window ends.
+      operationId: login
+      security: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [username, password]
+              properties:
+                username: { type: string }
+                password: { type: string }
+      responses:
+        "201":
+          description: Logged in.
+          headers:
+            Set-Cookie:
+              schema: { type: string }
+              description: "`tillway_session=<token>; HttpOnly; SameSite=Strict; Path=/; Max-Age=<s>`"
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/NewSession" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/CrossOrigin" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/sessions/current:
+    get:
+      tags: [login]
+      summary: The caller's login session.
+      description: 401 unless the caller is a live login session (a device token is not one).
+      operationId: currentSession
+      x-roles: [cashier]
+      x-session-only: true
+      responses:
+        "200":
+          description: The session.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Session" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+    delete:
+      tags: [login]
+      summary: Log out; the session stops working at once, on open WebSockets too.
+      operationId: logout
+      x-roles: [cashier]
+      x-session-only: true
+      responses:
+        "204":
+          description: Logged out; the cookie is cleared (`Max-Age=0`).
+          headers:
+            Set-Cookie:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/CrossOrigin" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/cashiers/{username}:
+    parameters:
+      - name: username
+        in: path
+        required: true
+        schema: { type: string }
+    put:
+      tags: [admin]
+      summary: Create a cashier account or set its password (admin); ends its sessions.
+      description: |
+        A username is 1–64 of letters, digits, `.`, `_`, `-`; a password 12–256 characters
+        (422 otherwise). Only an argon2id hash of the password is stored. Every session of the
+        account ends at once.
+      operationId: setCashier
+      x-roles: [admin]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [password]
+              properties:
+                password: { type: string, minLength: 12, maxLength: 256 }
+      responses:
+        "200":
+          description: Password set.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CashierAccount" }
+        "201":
+          description: Account created.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CashierAccount" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+    delete:
+      tags: [admin]
+      summary: Delete a cashier account and its sessions (admin).
+      operationId: deleteCashier
+      x-roles: [admin]
+      responses:
+        "204": { description: Deleted. }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/devices/{id}/rotate:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        schema: { type: integer, minimum: -9223372036854775808, maximum: 9223372036854775807 }
+    post:
+      tags: [admin]
+      summary: Give a device a new token (admin); the old one is 401 at once.
+      description: |
+        The answer is the only time the new token is shown. Open WebSockets authenticated with
+        the old token close (code 4401). A revoked or unknown device is 404. No body is read.
+      operationId: rotateDevice
+      x-roles: [admin]
+      responses:
+        "200":
+          description: The device with its new token.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/NewDevice" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  # --- end of the login block ---
 components:
   securitySchemes:
     bearer:
       type: http
       scheme: bearer
-      description: A device token, `tw_` and 64 hex digits.
+      description: A device token, `tw_` and 64 hex digits, or a login session's, `tws_` and 64.
+    sessionCookie:
+      type: apiKey
+      in: cookie
+      name: tillway_session
+      description: A cashier's login session (`POST /api/v1/sessions`).
   parameters:
     Trolley:
       name: n
@@ -950,6 +1306,27 @@ components:
       description: Till id (1-based, as in the map's `tills`).
       schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
   schemas:
+    NewSession:
+      type: object
+      required: [username, role, expires_at_ms, token]
+      properties:
+        username: { type: string }
+        role: { const: cashier }
+        expires_at_ms: { type: integer }
+        token: { type: string, pattern: "^tws_[0-9a-f]{64}$" }
+    Session:
+      type: object
+      required: [username, role, expires_at_ms]
+      properties:
+        username: { type: string }
+        role: { const: cashier }
+        expires_at_ms: { type: integer }
+    CashierAccount:
+      type: object
+      required: [username, created]
+      properties:
+        username: { type: string }
+        created: { type: boolean }
     StoreMap:
       type: object
       description: A store floor (`geometry::store_map::StoreMap`); frame x east, y north, metres.
@@ -1302,6 +1679,288 @@ components:
         state: { $ref: "#/components/schemas/BillState" }
         total_minor: { type: integer, minimum: 0 }
         item_count: { type: integer, minimum: 0 }
+    # --- WebSocket messages (engineer ws); see the x-websocket-messages of the socket routes.
+    WsTripPhase:
+      oneOf:
+        - enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released]
+        - type: "null"
+    WsOptionalInt:
+      oneOf:
+        - { type: integer, minimum: 0 }
+        - type: "null"
+    WsDriveMode:
+      enum: [moving, blocked, arrived, idle, stopped]
+    WsPoseData:
+      type: object
+      additionalProperties: false
+      required: [x, y, heading_rad, speed_mps]
+      properties:
+        x: { type: number, description: "East [m]." }
+        y: { type: number, description: "North [m]." }
+        heading_rad: { type: number, description: "Heading from +x, counter-clockwise [rad]." }
+        speed_mps: { type: number, description: "Speed [m/s]." }
+    WsTillView:
+      type: object
+      additionalProperties: false
+      required: [id, name, open, serving, queue]
+      properties:
+        id: { type: integer, minimum: 0 }
+        name: { type: string }
+        open: { type: boolean }
+        serving: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue: { type: array, items: { type: integer, minimum: 0 }, description: "Trolley numbers, head first." }
+    WsTrolleyView:
+      type: object
+      additionalProperties: false
+      required: [number, phase, till, queue_position, slot, pose, lines, device, stopped, path]
+      properties:
+        number: { type: integer, minimum: 0 }
+        phase: { $ref: "#/components/schemas/WsTripPhase" }
+        till: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue_position: { $ref: "#/components/schemas/WsOptionalInt" }
+        slot: { $ref: "#/components/schemas/WsOptionalInt" }
+        pose: { $ref: "#/components/schemas/WsPoseData" }
+        lines: { type: integer, minimum: 0 }
+        device: { type: boolean, description: "A device drives it (else the server moves it)." }
+        stopped: { type: boolean, description: "Stopped for a stale pose." }
+        path: { type: array, items: { $ref: "#/components/schemas/XY" }, description: "The planned path ahead [m]." }
+    WsPhase:
+      type: object
+      additionalProperties: false
+      required: [type, phase, till, queue_position, slot]
+      properties:
+        type: { const: phase }
+        phase: { $ref: "#/components/schemas/WsTripPhase" }
+        till: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue_position: { $ref: "#/components/schemas/WsOptionalInt" }
+        slot: { $ref: "#/components/schemas/WsOptionalInt" }
+    WsWaypoint:
+      type: object
+      additionalProperties: false
+      required: [type, seq, t_ms, t_us, x, y, speed_mps, mode]
+      properties:
+        type: { const: waypoint }
+        seq: { type: integer, minimum: 1, description: "Increases by one per published waypoint of this trolley." }
+        t_ms: { type: integer, minimum: 0, description: "When it was planned [ms since the fleet started]." }
+        t_us: { type: integer, minimum: 0, description: "When it was published [µs since the Unix epoch, server clock]." }
+        x: { type: number }
+        y: { type: number }
+        speed_mps: { type: number, minimum: 0 }
+        mode: { $ref: "#/components/schemas/WsDriveMode" }
+    WsTrolleyCall:
+      type: object
+      additionalProperties: false
+      required: [type, till]
+      properties:
+        type: { const: call }
+        till: { type: integer, minimum: 0 }
+    WsStop:
+      type: object
+      additionalProperties: false
+      required: [type]
+      properties: { type: { const: stop } }
+    WsResume:
+      type: object
+      additionalProperties: false
+      required: [type]
+      properties: { type: { const: resume } }
+    WsError:
+      type: object
+      additionalProperties: false
+      required: [type, detail]
+      properties:
+        type: { const: error }
+        detail: { type: string }
+    WsPose:
+      type: object
+      additionalProperties: false
+      required: [type, x, y, heading_rad]
+      properties:
+        type: { const: pose }
+        x: { type: number }
+        y: { type: number }
+        heading_rad: { type: number }
+        speed_mps: { type: number, default: 0 }
+    WsObstacles:
+      type: object
+      additionalProperties: false
+      required: [type, items]
+      properties:
+        type: { const: obstacles }
+        items:
+          type: array
+          maxItems: 64
+          items:
+            type: object
+            additionalProperties: false
+            required: [x, y, radius_m]
+            properties:
+              x: { type: number }
+              y: { type: number }
+              vx: { type: number, default: 0 }
+              vy: { type: number, default: 0 }
+              radius_m: { type: number, exclusiveMinimum: 0, maximum: 5 }
+              ttl_ms: { type: integer, minimum: 1, maximum: 10000, default: 1000 }
+    WsButton:
+      type: object
+      additionalProperties: false
+      required: [type, button]
+      properties:
+        type: { const: button }
+        button: { enum: [checkout, help] }
+    WsSnapshot:
+      type: object
+      additionalProperties: false
+      required: [type, map_version, trolleys, tills, bills]
+      properties:
+        type: { const: snapshot }
+        map_version: { type: integer, minimum: 0 }
+        trolleys: { type: array, items: { $ref: "#/components/schemas/WsTrolleyView" } }
+        tills: { type: array, items: { $ref: "#/components/schemas/WsTillView" } }
+        bills:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [trolley, state, total_minor, item_count]
+            properties:
+              trolley: { type: integer }
+              state: { $ref: "#/components/schemas/BillState" }
+              total_minor: { type: integer, minimum: 0 }
+              item_count: { type: integer, minimum: 0 }
+    WsFleetWaypoint:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, seq, t_ms, t_us, x, y, speed_mps, mode, pose]
+      properties:
+        type: { const: waypoint }
+        trolley: { type: integer, minimum: 0 }
+        seq: { type: integer, minimum: 1 }
+        t_ms: { type: integer, minimum: 0 }
+        t_us: { type: integer, minimum: 0 }
+        x: { type: number }
+        y: { type: number }
+        speed_mps: { type: number, minimum: 0 }
+        mode: { $ref: "#/components/schemas/WsDriveMode" }
+        pose: { $ref: "#/components/schemas/WsPoseData" }
+    WsPath:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, points]
+      properties:
+        type: { const: path }
+        trolley: { type: integer, minimum: 0 }
+        points: { type: array, items: { $ref: "#/components/schemas/XY" } }
+    WsFleetPhase:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, phase, till, queue_position, slot]
+      properties:
+        type: { const: phase }
+        trolley: { type: integer, minimum: 0 }
+        phase: { $ref: "#/components/schemas/WsTripPhase" }
+        till: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue_position: { $ref: "#/components/schemas/WsOptionalInt" }
+        slot: { $ref: "#/components/schemas/WsOptionalInt" }
+    WsQueue:
+      type: object
+      additionalProperties: false
+      required: [type, id, name, open, serving, queue]
+      properties:
+        type: { const: queue }
+        id: { type: integer, minimum: 0 }
+        name: { type: string }
+        open: { type: boolean }
+        serving: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue: { type: array, items: { type: integer, minimum: 0 } }
+    WsAlert:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, kind]
+      properties:
+        type: { const: alert }
+        trolley: { type: integer, minimum: 0 }
+        kind: { enum: [stale_pose, pose_recovered, unreachable, help] }
+    WsCall:
+      type: object
+      additionalProperties: false
+      required: [type, till, trolley]
+      properties:
+        type: { const: call }
+        till: { type: integer, minimum: 0 }
+        trolley: { type: integer, minimum: 0 }
+    WsMap:
+      type: object
+      additionalProperties: false
+      required: [type, version]
+      properties:
+        type: { const: map }
+        version: { type: integer, minimum: 0 }
+    WsBill:
+      type: object
+      additionalProperties: false
+      required: [type, trolley, state, total_minor, item_count]
+      properties:
+        type: { const: bill }
+        trolley: { type: integer }
+        state: { $ref: "#/components/schemas/BillState" }
+        total_minor: { type: integer, minimum: 0 }
+        item_count: { type: integer, minimum: 0 }
+    WsBoard:
+      type: object
+      additionalProperties: false
+      required: [type, tills]
+      properties:
+        type: { const: board }
+        tills: { type: array, items: { $ref: "#/components/schemas/WsTillView" } }
+    # -- cashier dashboard (issue 5) --
+    Audit:
+      type: object
+      additionalProperties: false
+      required: [trolley, bill_id, decision, reasons, customer_voids, unknown_scans]
+      properties:
+        trolley: { type: integer }
+        bill_id: { type: [integer, "null"] }
+        decision: { type: string, enum: [ready, partial, age_check] }
+        items: { type: integer, minimum: 0, description: "Items to check (partial, age_check)." }
+        min_age: { type: integer, minimum: 0, maximum: 255, description: "The ID check's age (age_check)." }
+        reasons:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [rule, detail]
+            properties:
+              rule: { type: string, enum: [voids, unknown_scans, high_value, risk_item, min_age] }
+              line: { type: integer, minimum: 0 }
+              detail: { type: string }
+        customer_voids: { type: integer, minimum: 0 }
+        unknown_scans: { type: integer, minimum: 0 }
+    BillLog:
+      type: object
+      additionalProperties: false
+      required: [trolley, bill_id, entries]
+      properties:
+        trolley: { type: integer }
+        bill_id: { type: [integer, "null"] }
+        entries:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [seq, type]
+            properties:
+              seq: { type: integer, minimum: 0 }
+              type: { type: string, enum: [scan, void, submit, reopen, cashier_void, at_till, paid] }
+              scan_id: { $ref: "#/components/schemas/ScanId" }
+              code: { type: string, description: "The code as read, GTIN-14." }
+              name: { type: string }
+              quantity: { type: integer, minimum: 1 }
+              weight_g: { type: integer, minimum: 1 }
+              price_minor: { type: integer, minimum: 0 }
+              line: { type: integer, minimum: 0 }
+              reason: { type: string }
+    # -- end of the cashier dashboard block --
     # --- The living store (engineer "live").
     TripPhase:
       enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released]
@@ -1406,54 +2065,6 @@ components:
               vy: { type: number, description: "[m/s]" }
               radius_m: { type: number, minimum: 0.05, maximum: 3 }
               ttl_ms: { type: integer, minimum: 100, maximum: 60000 }
-    # -- cashier dashboard (issue 5) --
-    Audit:
-      type: object
-      additionalProperties: false
-      required: [trolley, bill_id, decision, reasons, customer_voids, unknown_scans]
-      properties:
-        trolley: { type: integer }
-        bill_id: { type: [integer, "null"] }
-        decision: { type: string, enum: [ready, partial, age_check] }
-        items: { type: integer, minimum: 0, description: "Items to check (partial, age_check)." }
-        min_age: { type: integer, minimum: 0, maximum: 255, description: "The ID check's age (age_check)." }
-        reasons:
-          type: array
-          items:
-            type: object
-            additionalProperties: false
-            required: [rule, detail]
-            properties:
-              rule: { type: string, enum: [voids, unknown_scans, high_value, risk_item, min_age] }
-              line: { type: integer, minimum: 0 }
-              detail: { type: string }
-        customer_voids: { type: integer, minimum: 0 }
-        unknown_scans: { type: integer, minimum: 0 }
-    BillLog:
-      type: object
-      additionalProperties: false
-      required: [trolley, bill_id, entries]
-      properties:
-        trolley: { type: integer }
-        bill_id: { type: [integer, "null"] }
-        entries:
-          type: array
-          items:
-            type: object
-            additionalProperties: false
-            required: [seq, type]
-            properties:
-              seq: { type: integer, minimum: 0 }
-              type: { type: string, enum: [scan, void, submit, reopen, cashier_void, at_till, paid] }
-              scan_id: { $ref: "#/components/schemas/ScanId" }
-              code: { type: string, description: "The code as read, GTIN-14." }
-              name: { type: string }
-              quantity: { type: integer, minimum: 1 }
-              weight_g: { type: integer, minimum: 1 }
-              price_minor: { type: integer, minimum: 0 }
-              line: { type: integer, minimum: 0 }
-              reason: { type: string }
-    # -- end of the cashier dashboard block --
   responses:
     BadRequest:
       description: Malformed request (JSON syntax, path or query parameters).
@@ -1496,7 +2107,32 @@ components:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }
     Unavailable:
-      description: The database cannot take the request now; retry.
+      description: |
+        The database cannot take the request now, or the server is handling as many requests
+        as `TILLWAY_MAX_IN_FLIGHT` allows (then with `Retry-After`); retry.
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    TooManyRequests:
+      description: |
+        This caller is over its limit (requests a second per device or login, or failed
+        logins per account or address); `Retry-After` says in how many seconds to retry.
+      headers:
+        Retry-After:
+          schema: { type: integer, minimum: 1 }
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    CrossOrigin:
+      description: |
+        A request carrying the session cookie (and no `Authorization`) with an unsafe method,
+        or a WebSocket upgrade, whose `Origin` is neither this server's nor in
+        `TILLWAY_ALLOWED_ORIGINS`.
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    UpgradeRequired:
+      description: Not a WebSocket handshake (this route speaks WebSocket only).
       content:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }

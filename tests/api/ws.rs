@@ -1,0 +1,1057 @@
+//! The WebSockets with real clients (tokio-tungstenite) against the real server: upgrades and
+//! their refusals, every message checked against its schema in api.yaml, limits, keepalive and
+//! shutdown, and issue 4's must-shows — a trolley that follows its waypoints from an aisle to the
+//! till, 30 trolleys checking out at once, closing a till with a queue, a stale trolley, a
+//! dashboard that never reads.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use futures::{SinkExt as _, StreamExt as _};
+use serde_json::{Value, json};
+use tillway::domain::demo;
+use tillway::runtime::fleet::Fleet;
+use tokio::net::TcpStream;
+use tokio::time::{Instant, timeout};
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+use crate::helpers::{TestApp, contract, on_both};
+
+/// A network wait longer than this fails the test.
+const WAIT: Duration = Duration::from_secs(15);
+
+/// The templated route of a socket path.
+fn route_of(path: &str) -> &'static str {
+    if path.starts_with("/api/v1/trolleys/") {
+        "/api/v1/trolleys/{n}/ws"
+    } else if path.starts_with("/api/v1/dashboard") {
+        "/api/v1/dashboard/ws"
+    } else {
+        "/api/v1/display/ws"
+    }
+}
+
+fn escape(s: &str) -> String {
+    s.replace('~', "~0")
+        .replace('/', "~1")
+        .replace('{', "%7B")
+        .replace('}', "%7D")
+}
+
+/// The documented messages of a route: (index, direction, type, example).
+fn documented(route: &str) -> Vec<(usize, String, String, Value)> {
+    contract().doc["paths"][route]["get"]["x-websocket-messages"]
+        .as_array()
+        .unwrap_or_else(|| panic!("{route} has no x-websocket-messages"))
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            (
+                i,
+                m["direction"].as_str().unwrap().to_owned(),
+                m["example"]["type"].as_str().unwrap().to_owned(),
+                m["example"].clone(),
+            )
+        })
+        .collect()
+}
+
+/// Panics unless `msg` is a documented server message of `route` and matches its schema.
+fn check_server_message(route: &str, msg: &Value) {
+    let kind = msg["type"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no type: {msg}"));
+    let (i, ..) = documented(route)
+        .into_iter()
+        .find(|(_, dir, t, _)| dir == "server" && t == kind)
+        .unwrap_or_else(|| panic!("{route} sent an undocumented message: {msg}"));
+    let pointer = format!(
+        "#/paths/{}/get/x-websocket-messages/{i}/schema",
+        escape(route)
+    );
+    let errors = contract().errors_at(&pointer, msg);
+    assert!(
+        errors.is_empty(),
+        "{route}: a real message breaks its schema:\n{}\n{msg}",
+        errors.join("\n")
+    );
+}
+
+#[test]
+fn every_websocket_message_example_matches_its_schema() {
+    let mut n = 0;
+    for route in [
+        "/api/v1/trolleys/{n}/ws",
+        "/api/v1/dashboard/ws",
+        "/api/v1/display/ws",
+    ] {
+        let mut seen = std::collections::BTreeSet::new();
+        for (i, dir, kind, example) in documented(route) {
+            assert!(
+                seen.insert((dir.clone(), kind.clone())),
+                "{route}: two {dir} messages of type {kind}"
+            );
+            let pointer = format!(
+                "#/paths/{}/get/x-websocket-messages/{i}/schema",
+                escape(route)
+            );
+            let errors = contract().errors_at(&pointer, &example);
+            assert!(errors.is_empty(), "{route} {kind}: {errors:?}");
+            n += 1;
+        }
+    }
+    assert!(n >= 20, "only {n} documented messages");
+    // A schema that takes anything would make this test useless: it must refuse a stranger.
+    let pointer = format!(
+        "#/paths/{}/get/x-websocket-messages/0/schema",
+        escape("/api/v1/trolleys/{n}/ws")
+    );
+    assert!(
+        !contract()
+            .errors_at(&pointer, &json!({"type": "phase", "surprise": 1}))
+            .is_empty()
+    );
+}
+
+/// A WebSocket client whose every server message is checked against api.yaml.
+struct Ws {
+    route: &'static str,
+    inner: WebSocketStream<MaybeTlsStream<TcpStream>>,
+}
+
+/// What the server said when it ended the conversation.
+#[derive(Debug, PartialEq)]
+enum End {
+    Closed(Option<u16>),
+    Gone,
+}
+
+impl Ws {
+    async fn connect(app: &TestApp, path: &str, token: Option<&str>) -> Result<Ws, u16> {
+        let mut req = format!("ws://{}{}", app.addr, path)
+            .into_client_request()
+            .unwrap();
+        if let Some(t) = token {
+            req.headers_mut()
+                .insert("authorization", format!("Bearer {t}").parse().unwrap());
+        }
+        match timeout(WAIT, tokio_tungstenite::connect_async(req))
+            .await
+            .expect("handshake within the wait")
+        {
+            Ok((inner, res)) => {
+                assert_eq!(res.status(), 101);
+                Ok(Ws {
+                    route: route_of(path),
+                    inner,
+                })
+            }
+            Err(tokio_tungstenite::tungstenite::Error::Http(res)) => {
+                let ct = res
+                    .headers()
+                    .get("content-type")
+                    .map(|v| v.to_str().unwrap().to_owned());
+                assert_eq!(ct.as_deref(), Some("application/problem+json"));
+                Err(res.status().as_u16())
+            }
+            Err(e) => panic!("handshake failed: {e}"),
+        }
+    }
+
+    /// The next JSON message (skipping pings), or how the conversation ended.
+    async fn recv(&mut self) -> Result<Value, End> {
+        loop {
+            let m = timeout(WAIT, self.inner.next())
+                .await
+                .unwrap_or_else(|_| panic!("{}: nothing within {WAIT:?}", self.route));
+            match m {
+                Some(Ok(Message::Text(t))) => {
+                    let v: Value = serde_json::from_str(&t).expect("JSON text");
+                    check_server_message(self.route, &v);
+                    return Ok(v);
+                }
+                Some(Ok(Message::Close(f))) => {
+                    return Err(End::Closed(f.map(|f| u16::from(f.code))));
+                }
+                Some(Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_))) => {}
+                Some(Ok(Message::Binary(_))) => panic!("binary frame from the server"),
+                Some(Err(_)) | None => return Err(End::Gone),
+            }
+        }
+    }
+
+    async fn next(&mut self) -> Value {
+        self.recv().await.expect("a message")
+    }
+
+    /// The next message of type `kind` (others skipped).
+    async fn next_of(&mut self, kind: &str) -> Value {
+        let deadline = Instant::now() + WAIT;
+        loop {
+            assert!(
+                Instant::now() < deadline,
+                "no {kind} message within {WAIT:?}"
+            );
+            let m = self.next().await;
+            if m["type"] == kind {
+                return m;
+            }
+        }
+    }
+
+    async fn send(&mut self, v: Value) {
+        timeout(WAIT, self.inner.send(Message::Text(v.to_string().into())))
+            .await
+            .expect("send within the wait")
+            .expect("send");
+    }
+
+    /// Reads until the server closes; its close code.
+    async fn closed(&mut self) -> End {
+        loop {
+            match self.recv().await {
+                Ok(_) => {}
+                Err(end) => return end,
+            }
+        }
+    }
+}
+
+fn fleet(app: &TestApp) -> Fleet {
+    app.state
+        .live
+        .get()
+        .expect("the demo store has a map")
+        .clone()
+}
+
+/// Scans one product onto trolley `n`'s bill (checkout needs something to pay for).
+async fn fill(app: &TestApp, n: i64) {
+    let p = demo::catalogue()
+        .into_iter()
+        .find(|p| p.name == "Bananas")
+        .expect("demo bananas");
+    let code = demo::code_to_scan(&p, &demo::label_layouts(), 1180).unwrap();
+    let r = app
+        .post(
+            &format!("/api/v1/trolleys/{n}/bill/scans"),
+            &app.scanner(n),
+            json!({"scan_id": format!("fill-{n}"), "code": code.short_form()}),
+        )
+        .await;
+    assert_eq!(r.status, 201, "{}", r.text);
+}
+
+// --- upgrades -----------------------------------------------------------------------------
+
+on_both!(upgrades_are_refused_as_documented);
+
+async fn upgrades_are_refused_as_documented(app: TestApp) {
+    let t1 = app.trolley(1);
+    // Without a token, with another trolley's, a scanner's, an admin's: refused before the upgrade.
+    assert_eq!(
+        Ws::connect(&app, "/api/v1/trolleys/1/ws", None).await.err(),
+        Some(401)
+    );
+    for token in [app.trolley(2), app.scanner(1), app.admin(), app.cashier()] {
+        assert_eq!(
+            Ws::connect(&app, "/api/v1/trolleys/1/ws", Some(&token))
+                .await
+                .err(),
+            Some(403)
+        );
+    }
+    assert_eq!(
+        Ws::connect(&app, "/api/v1/dashboard/ws", None).await.err(),
+        Some(401)
+    );
+    assert_eq!(
+        Ws::connect(&app, "/api/v1/dashboard/ws", Some(&t1))
+            .await
+            .err(),
+        Some(403)
+    );
+    // A plain GET is not a handshake: 426 problem+json, as documented.
+    for (path, token) in [
+        ("/api/v1/trolleys/1/ws", Some(t1.as_str())),
+        ("/api/v1/dashboard/ws", Some(app.cashier().as_str())),
+        ("/api/v1/display/ws", None),
+    ] {
+        let r = app.call("GET", path, token, None).await;
+        assert_eq!(r.status, 426, "{path}: {}", r.text);
+    }
+    // Everyone allowed gets in.
+    assert!(
+        Ws::connect(&app, "/api/v1/trolleys/1/ws", Some(&t1))
+            .await
+            .is_ok()
+    );
+    for token in [app.cashier(), app.admin()] {
+        assert!(
+            Ws::connect(&app, "/api/v1/dashboard/ws", Some(&token))
+                .await
+                .is_ok()
+        );
+    }
+    assert!(Ws::connect(&app, "/api/v1/display/ws", None).await.is_ok());
+}
+
+on_both!(an_admin_made_trolley_without_a_fleet_entry_is_404);
+
+async fn an_admin_made_trolley_without_a_fleet_entry_is_404(app: TestApp) {
+    // A trolley device for a number the store does not have: the path check says 404.
+    let r = app
+        .post(
+            "/api/v1/devices",
+            &app.admin(),
+            json!({"role": "trolley", "trolley": 77}),
+        )
+        .await;
+    if r.status == 201 {
+        let token = r.body["token"].as_str().unwrap().to_owned();
+        assert_eq!(
+            Ws::connect(&app, "/api/v1/trolleys/77/ws", Some(&token))
+                .await
+                .err(),
+            Some(404)
+        );
+    } else {
+        // The registry refuses devices of unknown trolleys: also a documented refusal.
+        assert!([404, 409, 422].contains(&r.status), "{}", r.text);
+    }
+}
+
+// --- messages, limits, keepalive, shutdown ---------------------------------------------------
+
+on_both!(trolley_messages_are_taken_or_answered_with_an_error);
+
+async fn trolley_messages_are_taken_or_answered_with_an_error(app: TestApp) {
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/3/ws", Some(&app.trolley(3)))
+        .await
+        .unwrap();
+    let first = ws.next().await;
+    assert_eq!(first["type"], "phase");
+    // Every documented client example is taken without an error (checkout aside: the bill is
+    // empty, so it is refused with a reason).
+    for (_, dir, kind, example) in documented("/api/v1/trolleys/{n}/ws") {
+        if dir != "client" || kind == "button" {
+            continue;
+        }
+        ws.send(example).await;
+    }
+    ws.send(json!({"type": "button", "button": "help"})).await;
+    let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    assert_eq!(dash.next().await["type"], "snapshot");
+    ws.send(json!({"type": "button", "button": "help"})).await;
+    let alert = dash.next_of("alert").await;
+    assert_eq!(
+        alert,
+        json!({"type": "alert", "trolley": 3, "kind": "help"})
+    );
+    // The obstacles reached the planners' world, under trolley 3's own source.
+    let people = fleet(&app).people();
+    assert!(
+        people
+            .iter()
+            .any(|(c, _, r)| (c[0] - 12.0).abs() < 1.0 && *r == 0.3),
+        "{people:?}"
+    );
+    // Bad messages: an error each, the socket stays open.
+    for bad in [
+        json!({"type": "teleport"}),
+        json!({"type": "pose", "x": "east", "y": 1, "heading_rad": 0}),
+        json!({"type": "obstacles", "items": [{"x": 1, "y": 1, "radius_m": -1}]}),
+        json!({"type": "obstacles", "items": vec![json!({"x": 1, "y": 1, "radius_m": 0.3}); 65]}),
+        json!({"type": "button", "button": "checkout"}),
+    ] {
+        ws.send(bad.clone()).await;
+        let e = ws.next_of("error").await;
+        assert!(!e["detail"].as_str().unwrap().is_empty(), "{bad}: {e}");
+    }
+    ws.inner
+        .send(Message::Binary(vec![1, 2, 3].into()))
+        .await
+        .unwrap();
+    assert!(
+        ws.next_of("error").await["detail"]
+            .as_str()
+            .unwrap()
+            .contains("binary")
+    );
+    // Checkout pressed with something on the bill: the trolley is sent to a till.
+    fill(&app, 3).await;
+    ws.send(json!({"type": "button", "button": "checkout"}))
+        .await;
+    loop {
+        let m = ws.next_of("phase").await;
+        if m["phase"] == "to_queue" {
+            assert!(m["till"].as_u64().is_some());
+            break;
+        }
+    }
+}
+
+on_both!(oversized_and_flooding_clients_are_closed);
+
+async fn oversized_and_flooding_clients_are_closed(app: TestApp) {
+    let mut ws = Ws::connect(&app, "/api/v1/display/ws", None).await.unwrap();
+    assert_eq!(ws.next().await["type"], "board");
+    let big = "x".repeat(app.state.config.ws.max_message_bytes + 1);
+    ws.inner.send(Message::Text(big.into())).await.unwrap();
+    assert_eq!(ws.closed().await, End::Closed(Some(1009)));
+
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/2/ws", Some(&app.trolley(2)))
+        .await
+        .unwrap();
+    let burst = app.state.config.ws.messages_per_s as usize * 2;
+    for _ in 0..burst * 3 {
+        let pose = json!({"type": "pose", "x": 5.0, "y": 5.0, "heading_rad": 0.0});
+        if ws
+            .inner
+            .send(Message::Text(pose.to_string().into()))
+            .await
+            .is_err()
+        {
+            break;
+        }
+    }
+    assert_eq!(ws.closed().await, End::Closed(Some(1008)));
+}
+
+on_both!(a_newer_trolley_socket_takes_over);
+
+async fn a_newer_trolley_socket_takes_over(app: TestApp) {
+    let token = app.trolley(4);
+    let mut old = Ws::connect(&app, "/api/v1/trolleys/4/ws", Some(&token))
+        .await
+        .unwrap();
+    assert_eq!(old.next().await["type"], "phase");
+    let mut new = Ws::connect(&app, "/api/v1/trolleys/4/ws", Some(&token))
+        .await
+        .unwrap();
+    assert_eq!(new.next().await["type"], "phase");
+    assert_eq!(old.closed().await, End::Closed(Some(4409)));
+    // The older socket closing did not disconnect the device of the newer one.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(fleet(&app).trolley(4).await.unwrap().device);
+    drop(new);
+    let deadline = Instant::now() + WAIT;
+    while fleet(&app).trolley(4).await.unwrap().device {
+        assert!(Instant::now() < deadline, "closing did not disconnect");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+on_both!(shutdown_closes_every_socket_with_1001);
+
+async fn shutdown_closes_every_socket_with_1001(app: TestApp) {
+    let mut display = Ws::connect(&app, "/api/v1/display/ws", None).await.unwrap();
+    let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    let mut trolley = Ws::connect(&app, "/api/v1/trolleys/5/ws", Some(&app.trolley(5)))
+        .await
+        .unwrap();
+    assert_eq!(display.next().await["type"], "board");
+    assert_eq!(dash.next().await["type"], "snapshot");
+    assert_eq!(trolley.next().await["type"], "phase");
+    let stopping = tokio::spawn(app.stop());
+    for ws in [&mut display, &mut dash, &mut trolley] {
+        assert_eq!(ws.closed().await, End::Closed(Some(1001)), "{}", ws.route);
+    }
+    timeout(WAIT * 2, stopping).await.unwrap().unwrap();
+}
+
+on_both!(a_silent_client_is_dropped_after_two_pings);
+
+async fn a_silent_client_is_dropped_after_two_pings(app: TestApp) {
+    // Without reading, the client never answers pings (tungstenite answers while reading).
+    let app = restart_with(app, &[("TILLWAY_WS_PING_MS", "200")]).await;
+    let mut ws = Ws::connect(&app, "/api/v1/display/ws", None).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(1_500)).await;
+    let end = ws.closed().await;
+    assert!(
+        matches!(end, End::Closed(Some(1001)) | End::Gone),
+        "{end:?}"
+    );
+    // A client that reads (and so answers pings) stays.
+    let mut ws = Ws::connect(&app, "/api/v1/display/ws", None).await.unwrap();
+    let until = Instant::now() + Duration::from_millis(1_500);
+    while Instant::now() < until {
+        if let Ok(Some(m)) = timeout(Duration::from_millis(100), ws.inner.next()).await {
+            assert!(
+                !matches!(m, Ok(Message::Close(_)) | Err(_)),
+                "dropped: {m:?}"
+            );
+        }
+    }
+}
+
+/// The same database with other settings.
+async fn restart_with(app: TestApp, extra: &[(&str, &str)]) -> TestApp {
+    let db = app.stop().await;
+    TestApp::start_on(db, extra).await
+}
+
+// --- the must-shows ------------------------------------------------------------------------
+
+/// Drives trolley `n` as its onboard computer would: every waypoint becomes its next pose
+/// (heading and speed from the step), a pose at least every 200 ms so it never goes stale.
+/// Returns the phases seen, consecutive duplicates dropped, until `stop_at` (or a deadline).
+async fn drive(
+    mut ws: Ws,
+    n: u32,
+    start: Option<[f64; 2]>,
+    until: impl Fn(&str) -> bool,
+    deadline: Duration,
+    mut on_phase: impl FnMut(&str) -> Option<tokio::task::JoinHandle<()>>,
+    reported: Option<Reported>,
+) -> (Vec<String>, Option<u64>) {
+    let mut phases: Vec<String> = Vec::new();
+    let mut till = None;
+    let mut at: Option<[f64; 2]> = start;
+    let mut heading = 0.0f64;
+    let mut speed = 0.0f64;
+    if let Some(p) = start {
+        let pose = json!({"type": "pose", "x": p[0], "y": p[1], "heading_rad": 0.0});
+        ws.send(pose).await;
+    }
+    let end = Instant::now() + deadline;
+    let mut tick = tokio::time::interval(Duration::from_millis(200));
+    let mut pending = Vec::new();
+    loop {
+        assert!(
+            Instant::now() < end,
+            "trolley {n} not done within {deadline:?}: phases {phases:?}, at {at:?}"
+        );
+        tokio::select! {
+            _ = tick.tick() => {}
+            m = ws.inner.next() => {
+                let Some(Ok(Message::Text(t))) = m else {
+                    assert!(matches!(m, Some(Ok(_))), "trolley {n} socket ended: {m:?}");
+                    continue;
+                };
+                let v: Value = serde_json::from_str(&t).unwrap();
+                check_server_message(ws.route, &v);
+                match v["type"].as_str().unwrap() {
+                    "waypoint" => {
+                        let (x, y) = (v["x"].as_f64().unwrap(), v["y"].as_f64().unwrap());
+                        if let Some([px, py]) = at
+                            && ((x - px).powi(2) + (y - py).powi(2)).sqrt() > 1e-6
+                        {
+                            heading = (y - py).atan2(x - px);
+                        }
+                        speed = v["speed_mps"].as_f64().unwrap();
+                        at = Some([x, y]);
+                    }
+                    "phase" => {
+                        let p = v["phase"].as_str().unwrap_or("free").to_owned();
+                        till = v["till"].as_u64().or(till);
+                        if phases.last() != Some(&p) {
+                            phases.push(p.clone());
+                            pending.extend(on_phase(&p));
+                            if until(&p) {
+                                for h in pending {
+                                    let _ = h.await;
+                                }
+                                return (phases, till);
+                            }
+                        }
+                    }
+                    "stop" => panic!("trolley {n} was stopped: its poses went stale"),
+                    _ => {}
+                }
+            }
+        }
+        if let Some([x, y]) = at {
+            if let Some(r) = &reported {
+                r.lock().unwrap().insert(n, [x, y]);
+            }
+            ws.send(
+                json!({"type": "pose", "x": x, "y": y, "heading_rad": heading, "speed_mps": speed}),
+            )
+            .await;
+        }
+    }
+}
+
+/// Where each device-driven trolley last said it is (its real position).
+type Reported = std::sync::Arc<std::sync::Mutex<BTreeMap<u32, [f64; 2]>>>;
+
+/// Whether `seen` follows the trip's order (each phase after the one before it).
+fn in_trip_order(seen: &[String]) -> bool {
+    const ORDER: [&str; 9] = [
+        "shopping",
+        "to_queue",
+        "queued",
+        "to_till",
+        "at_till",
+        "paid",
+        "to_pickup",
+        "ready_for_pickup",
+        "released",
+    ];
+    let idx: Vec<usize> = seen
+        .iter()
+        .filter_map(|p| ORDER.iter().position(|o| o == p))
+        .collect();
+    idx.windows(2).all(|w| w[0] < w[1])
+}
+
+on_both!(a_trolley_follows_its_waypoints_from_an_aisle_to_the_till);
+
+async fn a_trolley_follows_its_waypoints_from_an_aisle_to_the_till(app: TestApp) {
+    let app = restart_with(
+        app,
+        &[("TILLWAY_SIM_SPEED", "4"), ("TILLWAY_TICK_MS", "50")],
+    )
+    .await;
+    let fleet = fleet(&app);
+    // An aisle far from the tills.
+    let map = fleet.map();
+    let till_x = map.tills.iter().map(|t| t.stop.x).sum::<f32>() / map.tills.len() as f32;
+    let aisle = map
+        .aisles
+        .iter()
+        .max_by(|a, b| (a.x - till_x).abs().total_cmp(&(b.x - till_x).abs()))
+        .copied()
+        .unwrap();
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/6/ws", Some(&app.trolley(6)))
+        .await
+        .unwrap();
+    assert_eq!(ws.next().await["type"], "phase");
+    ws.send(json!({"type": "pose", "x": aisle.x, "y": aisle.y, "heading_rad": 0.0}))
+        .await;
+    fill(&app, 6).await;
+    ws.send(json!({"type": "button", "button": "checkout"}))
+        .await;
+    let (phases, _) = drive(
+        ws,
+        6,
+        Some([f64::from(aisle.x), f64::from(aisle.y)]),
+        |p| p == "at_till",
+        Duration::from_secs(120),
+        |_| None,
+        None,
+    )
+    .await;
+    assert!(in_trip_order(&phases), "{phases:?}");
+    for p in ["to_queue", "to_till", "at_till"] {
+        assert!(phases.iter().any(|s| s == p), "{p} missing from {phases:?}");
+    }
+    // It is at its till's stop.
+    let view = fleet.trolley(6).await.unwrap();
+    let till = map.till(view.phase.till.unwrap()).unwrap();
+    let d = ((view.pose.x - till.stop.x).powi(2) + (view.pose.y - till.stop.y).powi(2)).sqrt();
+    assert!(d <= 0.5, "{d} m from the till stop");
+}
+
+/// Gives the store trolleys `from..=to` with a trolley device token each (the demo has 20).
+async fn more_trolleys(app: &TestApp, from: i64, to: i64) -> BTreeMap<i64, String> {
+    let admin = app.admin();
+    let mut tokens = BTreeMap::new();
+    for n in from..=to {
+        if n > 20 {
+            let r = app
+                .post("/api/v1/trolleys", &admin, json!({"number": n}))
+                .await;
+            assert_eq!(r.status, 201, "{}", r.text);
+        }
+        let token = if n <= 20 {
+            app.trolley(n)
+        } else {
+            let r = app
+                .post(
+                    "/api/v1/devices",
+                    &admin,
+                    json!({"role": "trolley", "trolley": n}),
+                )
+                .await;
+            assert_eq!(r.status, 201, "{}", r.text);
+            r.body["token"].as_str().unwrap().to_owned()
+        };
+        tokens.insert(n, token);
+    }
+    tokens
+}
+
+/// Aisle points at least 2 m apart, farthest from the tills first.
+fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
+    let map = fleet.map();
+    let mut out: Vec<[f64; 2]> = Vec::new();
+    for p in &map.aisles {
+        let p = [f64::from(p.x), f64::from(p.y)];
+        if out
+            .iter()
+            .all(|q| ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() >= 2.0)
+        {
+            out.push(p);
+        }
+        if out.len() == n {
+            break;
+        }
+    }
+    assert_eq!(out.len(), n, "not enough aisle points");
+    out
+}
+
+/// Trolley footprint of the demo store [m].
+const R: f64 = 0.25;
+/// Positions are sampled while the trolleys move asynchronously: this much slack [m].
+const EPS: f64 = 0.02;
+
+on_both!(thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid);
+
+async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app: TestApp) {
+    let app = restart_with(
+        app,
+        &[("TILLWAY_SIM_SPEED", "4"), ("TILLWAY_TICK_MS", "50")],
+    )
+    .await;
+    let fleet = fleet(&app);
+    let tokens = more_trolleys(&app, 1, 30).await;
+    let starts = aisle_starts(&fleet, 32);
+    // Two people stand in the aisles for the whole run (the last two aisle points).
+    let people = [starts[30], starts[31]];
+    let report_people = {
+        let fleet = fleet.clone();
+        move || {
+            let items: Vec<_> = people
+                .iter()
+                .map(|p| tillway::runtime::fleet::PersonReport {
+                    x: p[0] as _,
+                    y: p[1] as _,
+                    vx: 0.0,
+                    vy: 0.0,
+                    radius_m: 0.3,
+                    ttl_ms: 1_000,
+                })
+                .collect();
+            fleet.report_people(99, &items, true);
+        }
+    };
+    report_people();
+    // The watcher: no overlap, no shelf, no person, sampled every 20 ms until all are paid,
+    // both where the planners see the trolleys (the board) and where the trolleys really are
+    // (a device-driven one where its device last said, the others on the board).
+    let reported: Reported = Default::default();
+    let done = tokio_util::sync::CancellationToken::new();
+    let watcher = tokio::spawn({
+        let fleet = fleet.clone();
+        let done = done.clone();
+        let reported = reported.clone();
+        async move {
+            let world = &fleet.map().world;
+            let (mut pair, mut shelf, mut person) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+            let mut since_people = Instant::now();
+            while !done.is_cancelled() {
+                if since_people.elapsed() > Duration::from_millis(300) {
+                    report_people();
+                    since_people = Instant::now();
+                }
+                let board = fleet.positions();
+                let real: Vec<(u32, [f32; 2])> = {
+                    let r = reported.lock().unwrap();
+                    board
+                        .iter()
+                        .map(|&(n, p)| (n, r.get(&n).map_or(p, |q| [q[0] as f32, q[1] as f32])))
+                        .collect()
+                };
+                for (i, (a, p)) in board.iter().chain(&real).enumerate() {
+                    let pos = if i < board.len() { &board } else { &real };
+                    let i = i % board.len();
+                    let (px, py) = (f64::from(p[0]), f64::from(p[1]));
+                    let c = f64::from(world.clearance_exact(nalgebra::Point2::new(p[0], p[1])));
+                    assert!(c > -EPS, "trolley {a} touches a shelf at {p:?}: {c:.3} m");
+                    shelf = shelf.min(c);
+                    for (b, q) in &pos[i + 1..] {
+                        let d = ((px - f64::from(q[0])).powi(2) + (py - f64::from(q[1])).powi(2))
+                            .sqrt()
+                            - 2.0 * R;
+                        if d <= -EPS {
+                            let snap = fleet.snapshot().await.unwrap();
+                            let of = |n: u32| snap.trolleys.iter().find(|t| t.number == n).cloned();
+                            panic!(
+                                "trolleys {a} and {b} overlap by {:.3} m at {p:?}/{q:?}: {:?} {:?}",
+                                -d,
+                                of(*a).map(|t| (t.phase, t.device)),
+                                of(*b).map(|t| (t.phase, t.device))
+                            );
+                        }
+                        pair = pair.min(d);
+                    }
+                    for h in &people {
+                        let d = ((px - h[0]).powi(2) + (py - h[1]).powi(2)).sqrt() - R - 0.3;
+                        assert!(d > -EPS, "trolley {a} touches a person by {:.3} m", -d);
+                        person = person.min(d);
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            (pair, shelf, person)
+        }
+    });
+    let started = Instant::now();
+    let mut runs = tokio::task::JoinSet::new();
+    for (k, (&n, token)) in tokens.iter().enumerate() {
+        let mut ws = Ws::connect(&app, &format!("/api/v1/trolleys/{n}/ws"), Some(token))
+            .await
+            .unwrap();
+        assert_eq!(ws.next().await["type"], "phase");
+        let start = starts[k];
+        ws.send(json!({"type": "pose", "x": start[0], "y": start[1], "heading_rad": 0.0}))
+            .await;
+        let http = app.http.clone();
+        let url = app.url(&format!("/api/v1/trolleys/{n}/bill/scans"));
+        let cashier = app.cashier();
+        let fleet = fleet.clone();
+        let reported = reported.clone();
+        runs.spawn(async move {
+            // Checkouts spread over one simulated minute (15 s at 4× speed).
+            let wait = Duration::from_millis(500 * k as u64);
+            let ((phases, till), _) = tokio::join!(
+                drive(
+                    ws,
+                    n as u32,
+                    Some(start),
+                    |p| p == "paid",
+                    Duration::from_secs(300),
+                    |p| {
+                        (p == "at_till").then(|| {
+                            let fleet = fleet.clone();
+                            tokio::spawn(async move { fleet.paid(n as u32).await.unwrap() })
+                        })
+                    },
+                    Some(reported.clone()),
+                ),
+                async {
+                    tokio::time::sleep(wait).await;
+                    let p = demo::catalogue()
+                        .into_iter()
+                        .find(|p| p.name == "Bananas")
+                        .unwrap();
+                    let code = demo::code_to_scan(&p, &demo::label_layouts(), 1180).unwrap();
+                    let r = http
+                        .post(&url)
+                        .bearer_auth(&cashier)
+                        .json(&json!({"scan_id": format!("t{n}"), "code": code.short_form()}))
+                        .send()
+                        .await
+                        .unwrap();
+                    assert_eq!(r.status(), 201);
+                    let r = http
+                        .post(url.replace("/bill/scans", "/checkout"))
+                        .bearer_auth(&cashier)
+                        .send()
+                        .await
+                        .unwrap();
+                    assert_eq!(r.status(), 200);
+                }
+            );
+            // The socket is closed: the server moves the trolley again.
+            reported.lock().unwrap().remove(&(n as u32));
+            (n, phases, till)
+        });
+    }
+    let mut tills = std::collections::BTreeSet::new();
+    while let Some(r) = runs.join_next().await {
+        let (n, phases, till) = r.expect("a trolley run panicked");
+        assert!(in_trip_order(&phases), "trolley {n}: {phases:?}");
+        for p in ["to_queue", "at_till", "paid"] {
+            assert!(phases.iter().any(|s| s == p), "trolley {n}: {phases:?}");
+        }
+        tills.insert(till.expect("a till"));
+    }
+    done.cancel();
+    assert!(
+        tills.len() >= 2,
+        "30 trolleys all sent to one till: {tills:?}"
+    );
+    let (pair, shelf, person) = watcher.await.expect("no trolley touched anything");
+    eprintln!(
+        "30 trolleys paid after {:.0} s; closest: trolleys {pair:.3} m, shelves {shelf:.3} m, \
+         people {person:.3} m; tills used {tills:?}",
+        started.elapsed().as_secs_f64()
+    );
+}
+
+/// Fills and checks out trolley `n` over REST (a cashier may do both); its assigned till.
+async fn checkout(app: &TestApp, n: i64) -> u64 {
+    fill(app, n).await;
+    let r = app
+        .post(
+            &format!("/api/v1/trolleys/{n}/checkout"),
+            &app.cashier(),
+            json!({}),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    r.body["trip"]["till"].as_u64().unwrap()
+}
+
+on_both!(closing_a_till_with_a_queue_sends_it_to_the_others);
+
+async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
+    let fleet = fleet(&app);
+    let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    let mut board = Ws::connect(&app, "/api/v1/display/ws", None).await.unwrap();
+    assert_eq!(dash.next().await["type"], "snapshot");
+    assert_eq!(board.next().await["type"], "board");
+    // Nine trolleys check out: each till gets a queue.
+    let mut till_of = BTreeMap::new();
+    for n in 1..=9 {
+        till_of.insert(n, checkout(&app, n).await);
+    }
+    let closing = *till_of.values().next().unwrap();
+    let queued: Vec<i64> = till_of
+        .iter()
+        .filter(|(_, t)| **t == closing)
+        .map(|(n, _)| *n)
+        .collect();
+    assert!(queued.len() >= 2, "{till_of:?}");
+    let moved = fleet.close_till(closing as u32).await.unwrap();
+    assert!(!moved.is_empty(), "closing till {closing} moved nobody");
+    // The board shows it closed, with nobody waiting, and the moved trolleys elsewhere.
+    let deadline = Instant::now() + WAIT;
+    loop {
+        assert!(
+            Instant::now() < deadline,
+            "the board never showed the closed till"
+        );
+        let b = board.next_of("board").await;
+        let tills = b["tills"].as_array().unwrap();
+        let closed = tills.iter().find(|t| t["id"] == closing).unwrap();
+        let elsewhere = moved.iter().all(|m| {
+            let t = u64::from(m.to.till);
+            t != closing
+                && tills.iter().any(|x| {
+                    x["id"] == t
+                        && (x["serving"] == json!(m.trolley)
+                            || x["queue"].as_array().unwrap().contains(&json!(m.trolley)))
+                })
+        });
+        if closed["open"] == false && closed["queue"].as_array().unwrap().is_empty() && elsewhere {
+            break;
+        }
+    }
+    // The dashboard heard of each move as a phase with its new till.
+    let mut told: BTreeMap<u64, u64> = BTreeMap::new();
+    let deadline = Instant::now() + WAIT;
+    while moved
+        .iter()
+        .any(|m| told.get(&u64::from(m.trolley)) != Some(&u64::from(m.to.till)))
+    {
+        assert!(
+            Instant::now() < deadline,
+            "moves not told: {told:?} {moved:?}"
+        );
+        let p = dash.next_of("phase").await;
+        if let Some(t) = p["till"].as_u64() {
+            told.insert(p["trolley"].as_u64().unwrap(), t);
+        }
+    }
+}
+
+on_both!(a_trolley_whose_pose_goes_stale_is_stopped_and_raised);
+
+async fn a_trolley_whose_pose_goes_stale_is_stopped_and_raised(app: TestApp) {
+    let app = restart_with(app, &[("TILLWAY_POSE_STALE_MS", "400")]).await;
+    let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    assert_eq!(dash.next().await["type"], "snapshot");
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/8/ws", Some(&app.trolley(8)))
+        .await
+        .unwrap();
+    let start = fleet(&app).trolley(8).await.unwrap().pose;
+    ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0}))
+        .await;
+    // Silent from now on: told to stop, and the dashboard raises it.
+    assert_eq!(ws.next_of("stop").await, json!({"type": "stop"}));
+    let alert = dash.next_of("alert").await;
+    assert_eq!(
+        alert,
+        json!({"type": "alert", "trolley": 8, "kind": "stale_pose"})
+    );
+    assert!(fleet(&app).trolley(8).await.unwrap().stopped);
+    // A fresh pose: moving again.
+    ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0}))
+        .await;
+    assert_eq!(ws.next_of("resume").await, json!({"type": "resume"}));
+    let alert = dash.next_of("alert").await;
+    assert_eq!(
+        alert,
+        json!({"type": "alert", "trolley": 8, "kind": "pose_recovered"})
+    );
+}
+
+on_both!(a_dashboard_that_never_reads_does_not_delay_a_trolleys_waypoints);
+
+async fn a_dashboard_that_never_reads_does_not_delay_a_trolleys_waypoints(app: TestApp) {
+    let app = restart_with(
+        app,
+        &[("TILLWAY_SIM_SPEED", "2"), ("TILLWAY_TICK_MS", "50")],
+    )
+    .await;
+    // A dashboard with a tiny receive window that never reads: the server's writes to it block.
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    sock.set_recv_buffer_size(1024).unwrap();
+    let stream = sock.connect(app.addr).await.unwrap();
+    let mut req = format!("ws://{}/api/v1/dashboard/ws", app.addr)
+        .into_client_request()
+        .unwrap();
+    req.headers_mut().insert(
+        "authorization",
+        format!("Bearer {}", app.cashier()).parse().unwrap(),
+    );
+    let (stuck, _) = tokio_tungstenite::client_async(req, stream).await.unwrap();
+    // A working dashboard too: it keeps up.
+    let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    assert_eq!(dash.next().await["type"], "snapshot");
+    // Ten server-driven trolleys fill the event stream, trolley 11 follows its waypoints.
+    for n in 1..=10 {
+        checkout(&app, n).await;
+    }
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/11/ws", Some(&app.trolley(11)))
+        .await
+        .unwrap();
+    let start = fleet(&app).trolley(11).await.unwrap().pose;
+    ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0}))
+        .await;
+    checkout(&app, 11).await;
+    let mut arrivals = Vec::new();
+    let mut at = [f64::from(start.x), f64::from(start.y)];
+    let until = Instant::now() + Duration::from_secs(8);
+    while Instant::now() < until {
+        let m = ws.next().await;
+        if m["type"] == "waypoint" {
+            arrivals.push(Instant::now());
+            at = [m["x"].as_f64().unwrap(), m["y"].as_f64().unwrap()];
+        }
+        ws.send(json!({"type": "pose", "x": at[0], "y": at[1], "heading_rad": 0.0}))
+            .await;
+        // Keep the good dashboard read (its messages are checked on the way).
+        while let Ok(Ok(_)) = timeout(Duration::from_millis(1), dash.recv()).await {}
+    }
+    let gaps: Vec<Duration> = arrivals.windows(2).map(|w| w[1] - w[0]).collect();
+    let worst = gaps.iter().max().copied().unwrap_or_default();
+    // 8 s at 20 Hz is 160 ticks; a generous floor for a busy machine.
+    assert!(
+        arrivals.len() >= 40,
+        "only {} waypoints in 8 s",
+        arrivals.len()
+    );
+    assert!(
+        worst < Duration::from_secs(2),
+        "a waypoint gap of {worst:?}"
+    );
+    drop(stuck);
+}
