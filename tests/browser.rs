@@ -65,6 +65,9 @@ async fn dashboard_and_board_in_chromium() {
     env.insert("TILLWAY_SHUTDOWN_GRACE_MS", "2000".into());
     // Quick tills, so the page sees a trolley reach its till within the deadline.
     env.insert("TILLWAY_SIM_SPEED", "4".into());
+    // No simulated shoppers or cashier: the script drives its own trolleys and payments.
+    env.insert("TILLWAY_SIM_SHOPPERS", "0".into());
+    env.insert("TILLWAY_SIM_CASHIER", "0".into());
     let cfg = Config::from_lookup(|k| env.get(k).cloned()).expect("test config");
     let creds = cfg.credentials_path();
     let app = tokio::time::timeout(Duration::from_secs(60), Application::build(cfg))

@@ -155,7 +155,12 @@ pub async fn scan(
 ) -> Result<ScanAnswer, ApiError> {
     let id = scan_id(id)?;
     let item = find(st, code);
-    st.bills.scan(n, id, item, quantity).await
+    let answer = st.bills.scan(n, id, item, quantity).await;
+    if let Err(ApiError::NotFound { .. }) = &answer {
+        // An unknown code: the till audit counts these (see runtime::audit).
+        st.audits.unknown_scan(n);
+    }
+    answer
 }
 
 /// A scanner takes `code` off trolley `n`'s bill.
