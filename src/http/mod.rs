@@ -14,6 +14,7 @@ pub mod health;
 pub mod map;
 pub mod products;
 pub mod simulations;
+pub mod ws;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -62,6 +63,7 @@ pub fn router(state: AppState) -> Router {
         .merge(simulations::router())
         .merge(map::router())
         .merge(cashier::router())
+        .merge(ws::router())
         .fallback_service(ServeDir::new(static_dir()))
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(
