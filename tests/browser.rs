@@ -6,11 +6,14 @@
 //! passes, unless `TILLWAY_REQUIRE_BROWSER=1` (CI sets it), which makes it fail instead.
 
 use std::collections::HashMap;
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
+use std::process::Stdio;
 use std::time::Duration;
 
 use tillway::app::Application;
 use tillway::config::Config;
+use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio_util::sync::CancellationToken;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
@@ -52,51 +55,119 @@ async fn dashboard_and_board_in_chromium() {
     }
 
     let data = tempfile::tempdir().expect("temp dir");
-    let mut env: HashMap<&str, String> = HashMap::new();
-    env.insert("TILLWAY_BIND", "127.0.0.1:0".into());
-    env.insert(
-        "DATABASE_URL",
-        format!(
-            "sqlite://{}?mode=rwc",
-            data.path().join("tillway.db").display()
-        ),
-    );
-    env.insert("TILLWAY_DATA_DIR", data.path().display().to_string());
-    env.insert("TILLWAY_SHUTDOWN_GRACE_MS", "2000".into());
-    // Quick tills, so the page sees a trolley reach its till within the deadline.
-    env.insert("TILLWAY_SIM_SPEED", "4".into());
-    let cfg = Config::from_lookup(|k| env.get(k).cloned()).expect("test config");
-    let creds = cfg.credentials_path();
-    let app = tokio::time::timeout(Duration::from_secs(60), Application::build(cfg))
-        .await
-        .expect("build within 60 s")
-        .expect("build");
-    let base = format!("http://{}", app.local_addr());
-    let stop = CancellationToken::new();
-    let server = tokio::spawn(app.run_until(stop.clone().cancelled_owned()));
-
+    let mut server = Server::start("127.0.0.1:0", data.path()).await;
+    let addr = server.addr;
+    let base = format!("http://{addr}");
     let shots = browser_dir().join("screenshots");
     std::fs::create_dir_all(&shots).expect("screenshot dir");
-    let run = tokio::process::Command::new("node")
+    let mut child = tokio::process::Command::new("node")
         .arg(browser_dir().join("dashboard.mjs"))
         .arg(&base)
-        .arg(&creds)
+        .arg(&server.creds)
         .arg(&shots)
         .current_dir(browser_dir())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
         .kill_on_drop(true)
-        .output();
-    let out = tokio::time::timeout(SCRIPT_DEADLINE, run)
-        .await
-        .unwrap_or_else(|_| panic!("the browser script did not finish within {SCRIPT_DEADLINE:?}"))
+        .spawn()
         .expect("run node");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    eprintln!("{stdout}");
-    stop.cancel();
-    let _ = tokio::time::timeout(Duration::from_secs(20), server).await;
+    let mut stdin = child.stdin.take().expect("stdin");
+    let mut lines = BufReader::new(child.stdout.take().expect("stdout")).lines();
+    let mut stderr = child.stderr.take().expect("stderr");
+    let errors = tokio::spawn(async move {
+        let mut text = String::new();
+        let _ = stderr.read_to_string(&mut text).await;
+        text
+    });
+    let deadline = tokio::time::Instant::now() + SCRIPT_DEADLINE;
+    let mut stdout = String::new();
+    loop {
+        let line = tokio::time::timeout_at(deadline, lines.next_line())
+            .await
+            .unwrap_or_else(|_| {
+                panic!("the browser script did not finish within {SCRIPT_DEADLINE:?}:\n{stdout}")
+            })
+            .expect("read the script's output");
+        let Some(line) = line else { break };
+        eprintln!("{line}");
+        stdout.push_str(&line);
+        stdout.push('\n');
+        // A restart in two steps, so the script sees both pages offline while the server is
+        // down: STOP → the server stops → "stopped"; START → it starts on the same port.
+        let answer = match line.trim() {
+            "STOP" => {
+                server.stop().await;
+                Some("stopped\n")
+            }
+            "START" => {
+                server = Server::start(&addr.to_string(), data.path()).await;
+                Some("started\n")
+            }
+            _ => None,
+        };
+        if let Some(answer) = answer {
+            stdin
+                .write_all(answer.as_bytes())
+                .await
+                .expect("answer the script");
+            stdin.flush().await.expect("flush");
+        }
+    }
+    let status = tokio::time::timeout_at(deadline, child.wait())
+        .await
+        .expect("the script exits")
+        .expect("wait for node");
+    let stderr = errors.await.unwrap_or_default();
+    server.stop().await;
     assert!(
-        out.status.success(),
-        "the browser script failed ({}):\n--- stdout\n{stdout}\n--- stderr\n{stderr}",
-        out.status
+        status.success(),
+        "the browser script failed ({status}):\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
     );
+}
+
+/// The server under test, on a data dir that outlives it (so it can be restarted).
+struct Server {
+    addr: SocketAddr,
+    creds: PathBuf,
+    stop: CancellationToken,
+    done: Option<tokio::task::JoinHandle<anyhow::Result<()>>>,
+}
+
+impl Server {
+    async fn start(bind: &str, data: &Path) -> Self {
+        let mut env: HashMap<&str, String> = HashMap::new();
+        env.insert("TILLWAY_BIND", bind.into());
+        env.insert(
+            "DATABASE_URL",
+            format!("sqlite://{}?mode=rwc", data.join("tillway.db").display()),
+        );
+        env.insert("TILLWAY_DATA_DIR", data.display().to_string());
+        env.insert("TILLWAY_SHUTDOWN_GRACE_MS", "2000".into());
+        // Quick trips, so the page sees a trolley reach its till within the deadline.
+        env.insert("TILLWAY_SIM_SPEED", "4".into());
+        let cfg = Config::from_lookup(|k| env.get(k).cloned()).expect("test config");
+        let creds = cfg.credentials_path();
+        let app = tokio::time::timeout(Duration::from_secs(60), Application::build(cfg))
+            .await
+            .expect("build within 60 s")
+            .expect("build");
+        let addr = app.local_addr();
+        let stop = CancellationToken::new();
+        let done = Some(tokio::spawn(app.run_until(stop.clone().cancelled_owned())));
+        Self {
+            addr,
+            creds,
+            stop,
+            done,
+        }
+    }
+
+    /// Stops the server and waits for its shutdown (again: nothing).
+    async fn stop(&mut self) {
+        self.stop.cancel();
+        if let Some(done) = self.done.take() {
+            let _ = tokio::time::timeout(Duration::from_secs(20), done).await;
+        }
+    }
 }

@@ -189,26 +189,27 @@ async function loadMap() {
 const missingRoutes = new Set();
 async function refreshRest() {
   const socketUp = state.socket && state.socket.connected;
-  const jobs = [];
+  // The health probe tells "offline" from "this route is not served" when nothing else runs.
+  const jobs = [['health', api('GET', '/api/v1/health')]];
   if (!missingRoutes.has('tills')) {
-    jobs.push(api('GET', '/api/v1/tills').then((tills) => {
+    jobs.push(['tills', api('GET', '/api/v1/tills').then((tills) => {
       for (const t of tills) {
         for (const q of t.queue || []) state.estimates.set(q.trolley, q.estimated_wait_ms);
         if (!socketUp) state.tills.set(t.id, { ...t, queue: (t.queue || []).map((q) => q.trolley) });
       }
-    }));
+    })]);
   }
   if (!socketUp && !missingRoutes.has('trolleys')) {
-    jobs.push(api('GET', '/api/v1/trolleys').then((list) => {
+    jobs.push(['trolleys', api('GET', '/api/v1/trolleys').then((list) => {
       for (const t of list) upsertTrolley(t);
-    }));
+    })]);
   }
-  const results = await Promise.allSettled(jobs);
+  const results = await Promise.allSettled(jobs.map(([, job]) => job));
   let online = true;
   results.forEach((r, i) => {
     if (r.status === 'rejected') {
       if (isNetworkError(r.reason)) online = false;
-      else if (r.reason.status === 404 || r.reason.status === 405) missingRoutes.add(i === 0 ? 'tills' : 'trolleys');
+      else if (r.reason.status === 404 || r.reason.status === 405) missingRoutes.add(jobs[i][0]);
       else if (r.reason.status === 401) showLogin('Your session has ended. Please sign in again.');
     }
   });
@@ -345,6 +346,7 @@ async function ensureAudit(n) {
 const ALERT_TEXT = {
   stale_pose: (n) => `Trolley ${n}: no position from its device — stopped`,
   unreachable: (n) => `Trolley ${n}: the planner cannot reach its goal`,
+  help: (n) => `Trolley ${n}: the customer asks for help`,
   bill_long: (n, since) => `Trolley ${n}: bill open at the till for ${duration(Date.now() - since)}`,
 };
 

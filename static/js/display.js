@@ -22,9 +22,10 @@ function render() {
       el('h2', { text: t.name || `Till ${t.id}` }),
       t.open ? null : el('p', { class: 'closed-note', text: 'Closed' }),
       el('p', { class: 'serving' },
+        el('span', { class: 'label', text: 'Now at the till' }),
         t.serving != null
-          ? [el('span', { class: 'label', text: 'Now' }), el('span', { class: 'big-number', text: `Trolley ${t.serving}` })]
-          : el('span', { class: 'label', text: t.open ? 'Free' : '' })),
+          ? el('span', { class: 'big-number', 'data-trolley': t.serving, text: `Trolley ${t.serving} — till ${t.id}` })
+          : el('span', { class: 'free', text: t.open ? '—' : '' })),
       el('div', { class: 'next' },
         el('span', { class: 'label', text: 'Next' }),
         next.length

@@ -85,9 +85,9 @@ export class StoreMapView {
     if (!entry) {
       const g = svg('g', { class: 'trolley', 'data-number': t.number, tabindex: 0, role: 'button',
         'aria-label': `Trolley ${t.number}` });
-      g.append(svg('circle', { class: 'body', r: 0.55 }));
-      g.append(svg('line', { class: 'heading', x1: 0, y1: 0, x2: 0.85, y2: 0 }));
-      g.append(svg('text', { class: 'number', y: 0.22 }, String(t.number)));
+      g.append(svg('circle', { class: 'body', r: 0.48 }));
+      g.append(svg('line', { class: 'heading', x1: 0, y1: 0, x2: 0.75, y2: 0 }));
+      g.append(svg('text', { class: 'number', y: 0.19 }, String(t.number)));
       g.addEventListener('click', () => this.onPick(t.number));
       g.addEventListener('keydown', (e) => { if (e.key === 'Enter') this.onPick(t.number); });
       const path = svg('polyline', { class: 'path', 'data-number': t.number });

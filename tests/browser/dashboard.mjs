@@ -10,6 +10,7 @@
 
 import { readFileSync } from 'node:fs';
 import { join } from 'node:path';
+import { createInterface } from 'node:readline';
 import { chromium } from 'playwright-core';
 
 const [base, credsPath, shots] = process.argv.slice(2);
@@ -21,6 +22,14 @@ const creds = JSON.parse(readFileSync(credsPath, 'utf8'));
 const LONG = 120_000; // trolleys drive across the store on a busy machine
 
 const log = (...a) => console.log(new Date().toISOString().slice(11, 19), ...a);
+
+// tests/browser.rs answers STOP and START (a server restart) on stdin.
+const stdinLines = createInterface({ input: process.stdin })[Symbol.asyncIterator]();
+async function ask(what, expect) {
+  console.log(what);
+  const { value, done } = await stdinLines.next();
+  check(!done && value.trim() === expect, `the test harness answered ${what} with ${value}`);
+}
 
 async function rest(method, path, token, body) {
   const res = await fetch(base + path, {
@@ -217,6 +226,22 @@ try {
     await page.click('#bill-dialog [data-close]');
   }
 
+  // 8. A server restart: both pages say they are offline, then come back by themselves.
+  if (live.dashboardWs) {
+    await ask('STOP', 'stopped');
+    await page.waitForSelector('#offline:not([hidden])', { timeout: 30_000 });
+    if (live.displayWs) await board.waitForSelector('#offline:not([hidden])', { timeout: 30_000 });
+    log('server down: both pages show that they are offline');
+    await ask('START', 'started');
+    await page.waitForSelector('#conn.conn-online', { timeout: 60_000 });
+    check(await page.locator('#offline[hidden]').count() === 1, 'the offline banner is gone');
+    if (live.displayWs) await board.waitForSelector('#offline', { state: 'hidden', timeout: 60_000 });
+    await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, null, { timeout: 30_000 });
+    log('server back: both pages reconnected by themselves');
+  } else {
+    notes.push('restart not checked: no dashboard WebSocket');
+  }
+
   // Screenshots of the whole dashboard and the board.
   await page.waitForTimeout(500);
   await page.screenshot({ path: join(shots, 'dashboard.png') });
@@ -232,5 +257,6 @@ try {
   await browser.close();
 }
 for (const n of notes) console.log('note:', n);
+stdinLines.return && (await stdinLines.return());
 console.log(failed ? 'browser test FAILED' : 'browser test passed');
 process.exit(failed ? 1 : 0);
