@@ -66,6 +66,7 @@ async fn dashboard_and_board_in_chromium() {
         .arg(&server.creds)
         .arg(&shots)
         .current_dir(browser_dir())
+        .env("TILLWAY_BROWSER_HARNESS", "1")
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -1,13 +1,17 @@
 //! What only the cashier dashboard needs: a trolley's till audit, its bill's scan log, a cashier
-//! void with a reason — and the display board's page at `/display`.
+//! void with a reason — and the pages: the display board at `/display` and `static/` as the
+//! fallback, both with a strict Content-Security-Policy.
 
 use axum::Json;
 use axum::Router;
 use axum::extract::State;
+use axum::http::HeaderValue;
 use axum::http::StatusCode;
+use axum::http::header::CONTENT_SECURITY_POLICY;
 use axum::routing::{get, post};
 use serde::Deserialize;
-use tower_http::services::ServeFile;
+use tower_http::services::{ServeDir, ServeFile};
+use tower_http::set_header::SetResponseHeader;
 
 use super::auth::{Planners, TrolleyAccess};
 use super::extract::AppJson;
@@ -29,8 +33,27 @@ pub fn router() -> Router<AppState> {
         )
         .route_service(
             "/display",
-            ServeFile::new(super::static_dir().join("display.html")),
+            with_csp(ServeFile::new(super::static_dir().join("display.html"))),
         )
+}
+
+/// The pages' Content-Security-Policy: scripts, styles and connections (WebSockets included)
+/// from this origin only, no inline script or style, no framing.
+pub const PAGE_CSP: &str = "default-src 'self'; script-src 'self'; style-src 'self'; \
+    img-src 'self' data:; connect-src 'self'; object-src 'none'; base-uri 'none'; \
+    form-action 'self'; frame-ancestors 'none'";
+
+fn with_csp<S>(service: S) -> SetResponseHeader<S, HeaderValue> {
+    SetResponseHeader::overriding(
+        service,
+        CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(PAGE_CSP),
+    )
+}
+
+/// `static/` (the dashboard at `/`, its scripts and styles) with [`PAGE_CSP`].
+pub fn static_files() -> SetResponseHeader<ServeDir, HeaderValue> {
+    with_csp(ServeDir::new(super::static_dir()))
 }
 
 /// Staff at the till: the cashier and the admin (the same set as [`Planners`]).

@@ -28,7 +28,6 @@ use axum::response::Response;
 use tower_http::request_id::{
     MakeRequestId, PropagateRequestIdLayer, RequestId, SetRequestIdLayer,
 };
-use tower_http::services::ServeDir;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
@@ -64,7 +63,7 @@ pub fn router(state: AppState) -> Router {
         .merge(map::router())
         .merge(cashier::router())
         .merge(ws::router())
-        .fallback_service(ServeDir::new(static_dir()))
+        .fallback_service(cashier::static_files())
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::SERVICE_UNAVAILABLE,

@@ -13,6 +13,15 @@ function svg(tag, attrs = {}, text) {
   return e;
 }
 
+/** Distance from (x, y) to the segment a–b [m]. */
+function segmentDistance(x, y, a, b) {
+  const dx = b[0] - a[0];
+  const dy = b[1] - a[1];
+  const len2 = dx * dx + dy * dy;
+  const k = len2 > 0 ? Math.max(0, Math.min(1, ((x - a[0]) * dx + (y - a[1]) * dy) / len2)) : 0;
+  return Math.hypot(x - (a[0] + k * dx), y - (a[1] + k * dy));
+}
+
 export class StoreMapView {
   constructor(container, onPick) {
     this.container = container;
@@ -97,6 +106,7 @@ export class StoreMapView {
       this.trolleys.set(t.number, entry);
     }
     const pose = t.pose || { x: 0, y: 0, heading_rad: 0 };
+    entry.pose = pose;
     const [x, y] = this.p(pose.x, pose.y);
     const deg = (-(pose.heading_rad || 0) * 180) / Math.PI;
     entry.g.setAttribute('transform', `translate(${x.toFixed(2)} ${y.toFixed(2)})`);
@@ -120,9 +130,16 @@ export class StoreMapView {
       entry.path.setAttribute('points', '');
       return;
     }
-    const t0 = entry.g.getAttribute('transform').match(/translate\(([-\d.]+) ([-\d.]+)\)/);
-    const here = t0 ? `${t0[1]},${t0[2]} ` : '';
-    entry.path.setAttribute('points', here + this.points(pts));
+    // Only the path ahead: from the trolley to the end of the route segment nearest to it.
+    const pose = entry.pose || { x: pts[0][0], y: pts[0][1] };
+    let best = 0;
+    let bestD = Infinity;
+    for (let i = 0; i + 1 < pts.length; i++) {
+      const d = segmentDistance(pose.x, pose.y, pts[i], pts[i + 1]);
+      if (d < bestD) { bestD = d; best = i; }
+    }
+    const ahead = pts.length > 1 ? pts.slice(best + 1) : pts;
+    entry.path.setAttribute('points', this.points([[pose.x, pose.y], ...ahead]));
   }
 
   setPeople(people) {

@@ -23,7 +23,8 @@ const LONG = 120_000; // trolleys drive across the store on a busy machine
 
 const log = (...a) => console.log(new Date().toISOString().slice(11, 19), ...a);
 
-// tests/browser.rs answers STOP and START (a server restart) on stdin.
+// tests/browser.rs (which sets TILLWAY_BROWSER_HARNESS=1) answers STOP and START on stdin:
+// it stops the server, then starts it again on the same port and data.
 const stdinLines = createInterface({ input: process.stdin })[Symbol.asyncIterator]();
 async function ask(what, expect) {
   console.log(what);
@@ -102,9 +103,18 @@ try {
     contextOptions.extraHTTPHeaders = { Authorization: `Bearer ${creds.cashier}` };
   }
   const ctx = await browser.newContext(contextOptions);
+  {
+    const r = await fetch(base + '/');
+    check((r.headers.get('content-security-policy') || '').includes("script-src 'self'"), 'the dashboard is served with its CSP');
+  }
   const page = await ctx.newPage();
   const consoleErrors = [];
   page.on('pageerror', (e) => consoleErrors.push(String(e)));
+  // The pages run under script-src 'self' and style-src 'self': any violation fails the test.
+  const cspWatch = (p) => p.on('console', (m) => {
+    if (/Content Security Policy/i.test(m.text())) consoleErrors.push(m.text());
+  });
+  cspWatch(page);
 
   // 1. Sign in.
   await page.goto(base + '/');
@@ -173,6 +183,8 @@ try {
   // The board, open meanwhile.
   const board = await ctx.newPage();
   await board.setViewportSize({ width: 1280, height: 720 });
+  board.on('pageerror', (e) => consoleErrors.push(`board: ${e}`));
+  cspWatch(board);
   await board.goto(base + '/display');
   if (live.displayWs) {
     await board.waitForSelector('.till-card');
@@ -227,7 +239,7 @@ try {
   }
 
   // 8. A server restart: both pages say they are offline, then come back by themselves.
-  if (live.dashboardWs) {
+  if (live.dashboardWs && process.env.TILLWAY_BROWSER_HARNESS === '1') {
     await ask('STOP', 'stopped');
     await page.waitForSelector('#offline:not([hidden])', { timeout: 30_000 });
     if (live.displayWs) await board.waitForSelector('#offline:not([hidden])', { timeout: 30_000 });
@@ -239,7 +251,7 @@ try {
     await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, null, { timeout: 30_000 });
     log('server back: both pages reconnected by themselves');
   } else {
-    notes.push('restart not checked: no dashboard WebSocket');
+    notes.push('restart not checked: no dashboard WebSocket, or not run by tests/browser.rs');
   }
 
   // Screenshots of the whole dashboard and the board.
