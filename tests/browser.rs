@@ -147,6 +147,9 @@ impl Server {
         env.insert("TILLWAY_SHUTDOWN_GRACE_MS", "2000".into());
         // Quick trips, so the page sees a trolley reach its till within the deadline.
         env.insert("TILLWAY_SIM_SPEED", "4".into());
+        // The page takes the payments: no simulated cashier or shoppers in the way.
+        env.insert("TILLWAY_SIM_CASHIER", "0".into());
+        env.insert("TILLWAY_SIM_SHOPPERS", "0".into());
         let cfg = Config::from_lookup(|k| env.get(k).cloned()).expect("test config");
         let creds = cfg.credentials_path();
         let app = tokio::time::timeout(Duration::from_secs(60), Application::build(cfg))

@@ -24,7 +24,7 @@ function render() {
       el('p', { class: 'serving' },
         el('span', { class: 'label', text: 'Now at the till' }),
         t.serving != null
-          ? el('span', { class: 'big-number', 'data-trolley': t.serving, text: `Trolley ${t.serving} — till ${t.id}` })
+          ? el('span', { class: 'big-number', 'data-trolley': t.serving, text: `Trolley ${t.serving}` })
           : el('span', { class: 'free', text: t.open ? '—' : '' })),
       el('div', { class: 'next' },
         el('span', { class: 'label', text: 'Next' }),

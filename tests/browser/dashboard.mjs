@@ -92,7 +92,7 @@ try {
     dashboardWs: await serves('/api/v1/dashboard/ws'),
     displayWs: await serves('/api/v1/display/ws'),
     trolleys: await serves('/api/v1/trolleys'),
-    payments: await serves('/api/v1/tills/1/payments'),
+    payments: await serves('/api/v1/tills'), // with the tills come their call and payment routes
   };
   log('server routes:', JSON.stringify(live));
 
