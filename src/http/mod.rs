@@ -11,6 +11,7 @@ pub mod codes;
 pub mod devices;
 pub mod extract;
 pub mod health;
+pub mod live;
 pub mod map;
 pub mod products;
 pub mod simulations;
@@ -61,8 +62,10 @@ pub fn router(state: AppState) -> Router {
         .merge(bills::router())
         .merge(simulations::router())
         .merge(map::router())
-        .merge(cashier::router())
         .merge(ws::router())
+        .merge(cashier::router())
+        // The living store (engineer "live").
+        .merge(live::router())
         .fallback_service(cashier::static_files())
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(

@@ -10,6 +10,8 @@ mod codes;
 mod contract;
 mod devices;
 mod health;
+mod live;
 mod map;
 mod products;
 mod simulations;
+mod ws;
