@@ -702,6 +702,36 @@ paths:
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
         "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/people:
+    get:
+      tags: [cashier]
+      summary: The people on the floor now, as the planners avoid them (staff; for the map).
+      description: |
+        Everybody the store's sensors (`POST /api/v1/obstacles`), the trolleys' sensors and the
+        simulated shoppers report, while their reports live. 409 while the store has no map.
+      operationId: listPeople
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The people.
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  type: object
+                  additionalProperties: false
+                  required: [x, y, vx, vy, radius_m]
+                  properties:
+                    x: { type: number, description: "East [m]." }
+                    y: { type: number, description: "North [m]." }
+                    vx: { type: number, description: "[m/s]" }
+                    vy: { type: number, description: "[m/s]" }
+                    radius_m: { type: number, minimum: 0 }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   # -- end of the cashier dashboard block --
 
   # --- WebSockets (engineer ws): upgrades here, every message under components/schemas Ws*,

@@ -1,5 +1,5 @@
 //! What only the cashier dashboard needs: a trolley's till audit, its bill's scan log, a cashier
-//! void with a reason — and the pages: the display board at `/display` and `static/` as the
+//! void with a reason, the people on the floor for the map — and the pages: the display board at `/display` and `static/` as the
 //! fallback, both with a strict Content-Security-Policy.
 
 use axum::Json;
@@ -9,20 +9,21 @@ use axum::http::HeaderValue;
 use axum::http::StatusCode;
 use axum::http::header::CONTENT_SECURITY_POLICY;
 use axum::routing::{get, post};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use tower_http::services::{ServeDir, ServeFile};
 use tower_http::set_header::SetResponseHeader;
 
-use super::auth::{Planners, TrolleyAccess};
+use super::auth::{Allowed, Planners, TrolleyAccess};
 use super::extract::AppJson;
 use crate::domain::bill::{BillEvent, ScanId};
 use crate::error::ApiError;
+use crate::geometry::Real;
 use crate::runtime::audit::{AuditAnswer, BillLog};
 use crate::runtime::bills::ScanAnswer;
 use crate::state::AppState;
 
 /// `/api/v1/trolleys/{n}/audit`, `/api/v1/trolleys/{n}/bill/log`,
-/// `/api/v1/trolleys/{n}/bill/cashier-voids`, and the page `/display`.
+/// `/api/v1/trolleys/{n}/bill/cashier-voids`, `/api/v1/people`, and the page `/display`.
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/api/v1/trolleys/{n}/audit", get(audit))
@@ -31,6 +32,7 @@ pub fn router() -> Router<AppState> {
             "/api/v1/trolleys/{n}/bill/cashier-voids",
             post(cashier_void),
         )
+        .route("/api/v1/people", get(people))
         .route_service(
             "/display",
             with_csp(ServeFile::new(super::static_dir().join("display.html"))),
@@ -74,6 +76,41 @@ async fn log(
     access: TrolleyAccess<Cashiers>,
 ) -> Result<Json<BillLog>, ApiError> {
     st.audits.log(&st.db, access.trolley).await.map(Json)
+}
+
+/// A person on the floor as the map draws them.
+#[derive(Debug, Serialize)]
+struct Person {
+    /// East [m].
+    x: Real,
+    /// North [m].
+    y: Real,
+    /// Velocity east [m/s].
+    vx: Real,
+    /// Velocity north [m/s].
+    vy: Real,
+    /// Radius [m].
+    radius_m: Real,
+}
+
+/// Everybody the store's sensors and simulated shoppers see now (what the planners avoid).
+async fn people(
+    State(st): State<AppState>,
+    _who: Allowed<Cashiers>,
+) -> Result<Json<Vec<Person>>, ApiError> {
+    let people = st.live.fleet()?.people();
+    Ok(Json(
+        people
+            .into_iter()
+            .map(|([x, y], [vx, vy], radius_m)| Person {
+                x,
+                y,
+                vx,
+                vy,
+                radius_m,
+            })
+            .collect(),
+    ))
 }
 
 #[derive(Debug, Deserialize)]

@@ -12,7 +12,9 @@ import { money, parseMoney, duration, phaseLabel, el } from './format.js';
 
 const BILL_LONG_MS = 5 * 60 * 1000; // a bill at the till this long raises an alert
 const TILLS_REFRESH_MS = 5000;
+const PEOPLE_REFRESH_MS = 1000;
 const $ = (id) => document.getElementById(id);
+const missingRoutes = new Set(); // REST routes this server does not serve (404/405)
 
 const state = {
   me: null,
@@ -72,7 +74,7 @@ async function boot() {
     // A server without browser sessions: usable if this browser is otherwise authorised.
     try {
       await api('GET', '/api/v1/map');
-      state.me = { username: 'token', role: 'cashier' };
+      state.me = { username: 'cashier (token)', role: 'cashier' };
     } catch {
       return showLogin();
     }
@@ -157,6 +159,7 @@ async function startLive() {
   });
   refreshRest();
   state.poll = setInterval(refreshRest, TILLS_REFRESH_MS);
+  state.peoplePoll = setInterval(refreshPeople, PEOPLE_REFRESH_MS);
   openFromHash();
 }
 
@@ -171,6 +174,17 @@ function stopLive() {
   if (state.socket) state.socket.close();
   state.socket = null;
   clearInterval(state.poll);
+  clearInterval(state.peoplePoll);
+}
+
+/** People on the floor (not on the dashboard stream: they move continuously). */
+async function refreshPeople() {
+  if (missingRoutes.has('people') || document.hidden) return;
+  try {
+    state.mapView.setPeople(await api('GET', '/api/v1/people'));
+  } catch (e) {
+    if (e instanceof ApiError && (e.status === 404 || e.status === 405)) missingRoutes.add('people');
+  }
 }
 
 async function loadMap() {
@@ -186,7 +200,6 @@ async function loadMap() {
 }
 
 /** REST view of trolleys and tills: estimates always, everything while the socket is down. */
-const missingRoutes = new Set();
 async function refreshRest() {
   const socketUp = state.socket && state.socket.connected;
   // The health probe tells "offline" from "this route is not served" when nothing else runs.

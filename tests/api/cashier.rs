@@ -11,6 +11,7 @@ on_both!(
     age_limited_products_ask_for_an_id_check,
     cashier_voids_take_one_unit_with_a_reason,
     audit_rules_come_from_the_setting,
+    people_reported_by_sensors_are_listed,
 );
 
 /// Cheap per-unit products without an age limit (below the 50.00 high-value default).
@@ -191,4 +192,40 @@ async fn audit_rules_come_from_the_setting(app: TestApp) {
     assert_eq!(r.body["decision"], "partial", "{}", r.text);
     assert_eq!(r.body["items"], 2);
     assert_eq!(r.body["reasons"][0]["rule"], "high_value");
+}
+
+async fn people_reported_by_sensors_are_listed(app: TestApp) {
+    let cashier = app.cashier();
+    let r = app.get("/api/v1/people", &cashier).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    assert_eq!(r.body, json!([]));
+    let r = app
+        .post(
+            "/api/v1/obstacles",
+            &app.admin(),
+            json!({"source": "camera-1", "items": [
+                {"x": 20.0, "y": 20.0, "vx": 0.0, "vy": 0.0, "radius_m": 0.3, "ttl_ms": 60000},
+                {"x": 33.0, "y": 18.0, "vx": 0.5, "vy": 0.0, "radius_m": 0.4, "ttl_ms": 60000},
+            ]}),
+        )
+        .await;
+    assert_eq!(r.status, 202, "{}", r.text);
+    let r = app.get("/api/v1/people", &cashier).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let people = r.body.as_array().unwrap();
+    assert_eq!(people.len(), 2, "{}", r.text);
+    let still = people
+        .iter()
+        .find(|p| p["radius_m"].as_f64() == Some(0.3))
+        .expect("the standing person");
+    assert!((still["x"].as_f64().unwrap() - 20.0).abs() < 1e-6);
+    assert_eq!(still["vx"], 0.0);
+    let walking = people
+        .iter()
+        .find(|p| p["radius_m"].as_f64() == Some(0.4))
+        .expect("the walking person");
+    // Predicted along its velocity since the report (never backwards).
+    assert!(walking["x"].as_f64().unwrap() >= 33.0);
+    let r = app.get("/api/v1/people", &app.scanner(1)).await;
+    assert_eq!(r.status, 403);
 }

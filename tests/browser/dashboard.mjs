@@ -142,6 +142,23 @@ try {
     notes.push('neither the dashboard WebSocket nor GET /api/v1/trolleys is served: no trolleys to show');
   }
 
+  // People seen by a store camera appear on the map.
+  if (await serves('/api/v1/people')) {
+    const r = await rest('POST', '/api/v1/obstacles', creds.admin, {
+      source: 'browser-test-camera',
+      items: [
+        { x: 18, y: 20, vx: 0, vy: 0.3, radius_m: 0.3, ttl_ms: 60000 },
+        { x: 35.5, y: 12, vx: 0, vy: 0, radius_m: 0.3, ttl_ms: 60000 },
+        { x: 8, y: 30, vx: 0.2, vy: 0, radius_m: 0.3, ttl_ms: 60000 },
+      ],
+    });
+    check(r.status === 202, `people reported: ${r.status} ${r.text}`);
+    await page.waitForFunction(() => document.querySelectorAll('#map .person').length >= 3, null, { timeout: 15_000 });
+    log('the map shows the people a camera reported');
+  } else {
+    notes.push('GET /api/v1/people is not served: no people on the map');
+  }
+
   // 3. Checkouts through the scanner REST route appear on the till panels.
   const { plain, adult } = await products();
   check(plain.length >= 3, 'plain demo products');
@@ -232,6 +249,8 @@ try {
       `trip moved on after payment: ${r.text}`);
     log('trolley 7 moved on:', r.body.phase);
     await page.click('#bill-dialog .bill-actions .primary');
+    await page.waitForTimeout(500);
+    await page.screenshot({ path: join(shots, 'dashboard.png') });
   } else {
     notes.push('payment and call not checked: the tills routes are not served');
     await page.screenshot({ path: join(shots, 'bill.png') });
@@ -254,11 +273,18 @@ try {
     notes.push('restart not checked: no dashboard WebSocket, or not run by tests/browser.rs');
   }
 
-  // Screenshots of the whole dashboard and the board.
-  await page.waitForTimeout(500);
-  await page.screenshot({ path: join(shots, 'dashboard.png') });
+  // Without the tills' routes the screenshots are taken at the end.
   if (!live.displayWs || !(live.payments && (live.dashboardWs || live.trolleys))) {
+    await page.screenshot({ path: join(shots, 'dashboard.png') });
     await board.screenshot({ path: join(shots, 'board.png') });
+  }
+  // 9. Log out: the page returns to the sign-in form and the session is dead at once.
+  if (creds.cashier_login) {
+    await page.click('#logout');
+    await page.waitForSelector('#login-form', { state: 'visible' });
+    const after = await page.evaluate(async () => (await fetch('/api/v1/sessions/current', { credentials: 'same-origin' })).status);
+    check(after === 401, `the session is over after logging out: ${after}`);
+    log('logged out');
   }
   check(consoleErrors.length === 0, `no uncaught script errors: ${consoleErrors.join(' | ')}`);
   log('checked out also:', others.map((o) => `trolley → till ${o.trip.till}`).join(', '));
