@@ -13,5 +13,8 @@ mod health;
 mod live;
 mod map;
 mod products;
+mod security;
+mod sessions;
 mod simulations;
+mod slow_clients;
 mod ws;
