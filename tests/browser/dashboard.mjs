@@ -10,6 +10,7 @@
 
 import { readFileSync } from 'node:fs';
 import { join } from 'node:path';
+import { createInterface } from 'node:readline';
 import { chromium } from 'playwright-core';
 
 const [base, credsPath, shots] = process.argv.slice(2);
@@ -21,6 +22,15 @@ const creds = JSON.parse(readFileSync(credsPath, 'utf8'));
 const LONG = 120_000; // trolleys drive across the store on a busy machine
 
 const log = (...a) => console.log(new Date().toISOString().slice(11, 19), ...a);
+
+// tests/browser.rs (which sets TILLWAY_BROWSER_HARNESS=1) answers STOP and START on stdin:
+// it stops the server, then starts it again on the same port and data.
+const stdinLines = createInterface({ input: process.stdin })[Symbol.asyncIterator]();
+async function ask(what, expect) {
+  console.log(what);
+  const { value, done } = await stdinLines.next();
+  check(!done && value.trim() === expect, `the test harness answered ${what} with ${value}`);
+}
 
 async function rest(method, path, token, body) {
   const res = await fetch(base + path, {
@@ -82,7 +92,7 @@ try {
     dashboardWs: await serves('/api/v1/dashboard/ws'),
     displayWs: await serves('/api/v1/display/ws'),
     trolleys: await serves('/api/v1/trolleys'),
-    payments: await serves('/api/v1/tills/1/payments'),
+    payments: await serves('/api/v1/tills'), // with the tills come their call and payment routes
   };
   log('server routes:', JSON.stringify(live));
 
@@ -93,9 +103,18 @@ try {
     contextOptions.extraHTTPHeaders = { Authorization: `Bearer ${creds.cashier}` };
   }
   const ctx = await browser.newContext(contextOptions);
+  {
+    const r = await fetch(base + '/');
+    check((r.headers.get('content-security-policy') || '').includes("script-src 'self'"), 'the dashboard is served with its CSP');
+  }
   const page = await ctx.newPage();
   const consoleErrors = [];
   page.on('pageerror', (e) => consoleErrors.push(String(e)));
+  // The pages run under script-src 'self' and style-src 'self': any violation fails the test.
+  const cspWatch = (p) => p.on('console', (m) => {
+    if (/Content Security Policy/i.test(m.text())) consoleErrors.push(m.text());
+  });
+  cspWatch(page);
 
   // 1. Sign in.
   await page.goto(base + '/');
@@ -121,6 +140,23 @@ try {
     log('map shows', await page.locator('#map g.trolley').count(), 'trolleys');
   } else {
     notes.push('neither the dashboard WebSocket nor GET /api/v1/trolleys is served: no trolleys to show');
+  }
+
+  // People seen by a store camera appear on the map.
+  if (await serves('/api/v1/people')) {
+    const r = await rest('POST', '/api/v1/obstacles', creds.admin, {
+      source: 'browser-test-camera',
+      items: [
+        { x: 18, y: 20, vx: 0, vy: 0.3, radius_m: 0.3, ttl_ms: 60000 },
+        { x: 35.5, y: 12, vx: 0, vy: 0, radius_m: 0.3, ttl_ms: 60000 },
+        { x: 8, y: 30, vx: 0.2, vy: 0, radius_m: 0.3, ttl_ms: 60000 },
+      ],
+    });
+    check(r.status === 202, `people reported: ${r.status} ${r.text}`);
+    await page.waitForFunction(() => document.querySelectorAll('#map .person').length >= 3, null, { timeout: 15_000 });
+    log('the map shows the people a camera reported');
+  } else {
+    notes.push('GET /api/v1/people is not served: no people on the map');
   }
 
   // 3. Checkouts through the scanner REST route appear on the till panels.
@@ -164,6 +200,8 @@ try {
   // The board, open meanwhile.
   const board = await ctx.newPage();
   await board.setViewportSize({ width: 1280, height: 720 });
+  board.on('pageerror', (e) => consoleErrors.push(`board: ${e}`));
+  cspWatch(board);
   await board.goto(base + '/display');
   if (live.displayWs) {
     await board.waitForSelector('.till-card');
@@ -211,17 +249,42 @@ try {
       `trip moved on after payment: ${r.text}`);
     log('trolley 7 moved on:', r.body.phase);
     await page.click('#bill-dialog .bill-actions .primary');
+    await page.waitForTimeout(500);
+    await page.screenshot({ path: join(shots, 'dashboard.png') });
   } else {
     notes.push('payment and call not checked: the tills routes are not served');
     await page.screenshot({ path: join(shots, 'bill.png') });
     await page.click('#bill-dialog [data-close]');
   }
 
-  // Screenshots of the whole dashboard and the board.
-  await page.waitForTimeout(500);
-  await page.screenshot({ path: join(shots, 'dashboard.png') });
+  // 8. A server restart: both pages say they are offline, then come back by themselves.
+  if (live.dashboardWs && process.env.TILLWAY_BROWSER_HARNESS === '1') {
+    await ask('STOP', 'stopped');
+    await page.waitForSelector('#offline:not([hidden])', { timeout: 30_000 });
+    if (live.displayWs) await board.waitForSelector('#offline:not([hidden])', { timeout: 30_000 });
+    log('server down: both pages show that they are offline');
+    await ask('START', 'started');
+    await page.waitForSelector('#conn.conn-online', { timeout: 60_000 });
+    check(await page.locator('#offline[hidden]').count() === 1, 'the offline banner is gone');
+    if (live.displayWs) await board.waitForSelector('#offline', { state: 'hidden', timeout: 60_000 });
+    await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, null, { timeout: 30_000 });
+    log('server back: both pages reconnected by themselves');
+  } else {
+    notes.push('restart not checked: no dashboard WebSocket, or not run by tests/browser.rs');
+  }
+
+  // Without the tills' routes the screenshots are taken at the end.
   if (!live.displayWs || !(live.payments && (live.dashboardWs || live.trolleys))) {
+    await page.screenshot({ path: join(shots, 'dashboard.png') });
     await board.screenshot({ path: join(shots, 'board.png') });
+  }
+  // 9. Log out: the page returns to the sign-in form and the session is dead at once.
+  if (creds.cashier_login) {
+    await page.click('#logout');
+    await page.waitForSelector('#login-form', { state: 'visible' });
+    const after = await page.evaluate(async () => (await fetch('/api/v1/sessions/current', { credentials: 'same-origin' })).status);
+    check(after === 401, `the session is over after logging out: ${after}`);
+    log('logged out');
   }
   check(consoleErrors.length === 0, `no uncaught script errors: ${consoleErrors.join(' | ')}`);
   log('checked out also:', others.map((o) => `trolley → till ${o.trip.till}`).join(', '));
@@ -232,5 +295,6 @@ try {
   await browser.close();
 }
 for (const n of notes) console.log('note:', n);
+stdinLines.return && (await stdinLines.return());
 console.log(failed ? 'browser test FAILED' : 'browser test passed');
 process.exit(failed ? 1 : 0);
