@@ -940,6 +940,14 @@ async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
             break;
         }
     }
+    // A new dashboard's snapshot has the nine submitted bills.
+    let bills = snapshot_bills(&app).await;
+    assert_eq!(bills.len(), 9, "{bills:?}");
+    assert!(
+        bills
+            .iter()
+            .all(|b| b["state"] == "submitted" && b["item_count"] == 1)
+    );
     // The dashboard heard of each move as a phase with its new till.
     let mut told: BTreeMap<u64, u64> = BTreeMap::new();
     let deadline = Instant::now() + WAIT;
@@ -956,6 +964,16 @@ async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
             told.insert(p["trolley"].as_u64().unwrap(), t);
         }
     }
+}
+
+/// A dashboard that connects now sees every bill with something on it in its snapshot.
+async fn snapshot_bills(app: &TestApp) -> Vec<Value> {
+    let mut dash = Ws::connect(app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .unwrap();
+    let snap = dash.next().await;
+    assert_eq!(snap["type"], "snapshot");
+    snap["bills"].as_array().unwrap().clone()
 }
 
 on_both!(a_trolley_whose_pose_goes_stale_is_stopped_and_raised);
