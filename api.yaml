@@ -12,11 +12,19 @@ info:
     `x-trolley-bound: true` means scanner and trolley tokens only for their own `{n}`.
     Authorisation (401, then 403, then an unknown trolley's 404) is decided before the body
     is read. Money is integer minor units of the store currency.
-    Request bodies are limited to 64 KiB (413), except the CSV import (32 MiB by default).
+    Request bodies are limited to 64 KiB (413), except the CSV import (32 MiB by default),
+    and JSON bodies to 32 levels of nesting (400).
+    A cashier may also log in with a password (`POST /api/v1/sessions`): the session works
+    wherever a cashier token does, by the `tillway_session` cookie or as a bearer token
+    (`tws_…`). A write carrying that cookie, and every WebSocket upgrade, from a foreign
+    `Origin` is 403. Every caller is limited to `TILLWAY_DEVICE_RATE_PER_S` requests a second
+    (429 with `Retry-After`); past `TILLWAY_MAX_IN_FLIGHT` requests at once the server answers
+    503 with `Retry-After` at once instead of queueing.
 servers:
   - url: http://127.0.0.1:8080
 security:
   - bearer: []
+  - sessionCookie: []
 tags:
   - name: operations
   - name: admin
@@ -24,7 +32,9 @@ tags:
   - name: bills
   - name: planner
   - name: map
+  - name: login
   - name: cashier
+  - name: live
 
 paths:
   /api/v1/health:
@@ -43,6 +53,7 @@ paths:
                 required: [status]
                 properties:
                   status: { const: ok }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/ready:
     get:
       tags: [operations]
@@ -80,6 +91,7 @@ paths:
           content:
             text/plain:
               schema: { type: string }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api.yaml:
     get:
       tags: [operations]
@@ -92,8 +104,27 @@ paths:
           content:
             application/yaml:
               schema: { type: string }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/trolleys:
+    get:
+      tags: [live]
+      summary: Every trolley now (staff).
+      description: Phase, pose, till and queue place of every trolley; 409 while the store has no map.
+      operationId: listTrolleys
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The trolleys, by number.
+          content:
+            application/json:
+              schema:
+                type: array
+                items: { $ref: "#/components/schemas/TrolleyState" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     post:
       tags: [admin]
       summary: Add a trolley (admin).
@@ -126,6 +157,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/devices:
@@ -161,6 +193,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/devices/{id}:
     parameters:
@@ -179,6 +212,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/products:
@@ -214,6 +248,7 @@ paths:
                   next_cursor: { type: [string, "null"] }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/products/import:
     post:
@@ -264,6 +299,7 @@ paths:
                           properties:
                             line: { type: integer, minimum: 1 }
                             reason: { type: string }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/products/{gtin}:
     parameters:
@@ -286,6 +322,8 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     put:
       tags: [catalogue]
       summary: Create or replace a product (admin).
@@ -313,6 +351,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
     delete:
       tags: [catalogue]
@@ -325,6 +364,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/codes/{code}:
@@ -358,6 +398,8 @@ paths:
           content:
             application/problem+json:
               schema: { $ref: "#/components/schemas/Problem" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/trolleys/{n}/bill:
     parameters:
@@ -379,6 +421,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/scans:
     parameters:
@@ -424,6 +467,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/voids:
     parameters:
@@ -462,6 +506,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/checkout:
     parameters:
@@ -489,6 +534,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/simulations:
@@ -530,6 +576,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/map:
@@ -546,6 +593,8 @@ paths:
               schema: { $ref: "#/components/schemas/MapVersion" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
     put:
       tags: [map]
       summary: Replace the store map (admin).
@@ -576,6 +625,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/map.svg:
     get:
@@ -595,6 +645,8 @@ paths:
               schema: { type: string }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   # -- cashier dashboard (issue 5): audit, bill log, cashier voids --
   /api/v1/trolleys/{n}/audit:
     parameters:
@@ -619,6 +671,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/log:
     parameters:
@@ -642,6 +695,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/trolleys/{n}/bill/cashier-voids:
     parameters:
@@ -682,6 +736,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   # -- end of the cashier dashboard block --
 
@@ -840,12 +895,401 @@ paths:
         "409": { $ref: "#/components/responses/Conflict" }
         "426": { $ref: "#/components/responses/UpgradeRequired" }
 
+  # --- The living store (engineer "live"): trolleys and tills now, payments, obstacles, receipts.
+  /api/v1/trolleys/{n}:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    get:
+      tags: [live]
+      summary: One trolley now (staff; its own scanner or trolley).
+      operationId: getTrolley
+      x-roles: [admin, cashier, scanner, trolley]
+      x-trolley-bound: true
+      responses:
+        "200":
+          description: The trolley.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/TrolleyState" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills:
+    get:
+      tags: [live]
+      summary: Every till with its queue (staff).
+      operationId: listTills
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The tills, by id.
+          content:
+            application/json:
+              schema:
+                type: array
+                items: { $ref: "#/components/schemas/TillState" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    get:
+      tags: [live]
+      summary: One till with its queue (staff).
+      operationId: getTill
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The till.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/TillState" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}/call:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    post:
+      tags: [live]
+      summary: Call the customer of the trolley at the till (board and trolley light).
+      description: No body. 409 when nobody is at the till.
+      operationId: callCustomer
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: Called.
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: false
+                required: [till, trolley]
+                properties:
+                  till: { type: integer, minimum: 1 }
+                  trolley: { type: integer, minimum: 1 }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}/open:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    post:
+      tags: [live]
+      summary: Open the till; the back of longer queues may move over to it.
+      description: No body. Opening an open till changes nothing (200, `moved` empty).
+      operationId: openTill
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The till now and the trolleys sent to it.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/TillChange" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}/close:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    post:
+      tags: [live]
+      summary: Close the till; its queue goes to the other open tills.
+      description: |
+        No body. The trolley at the till is still served. 409 when this is the last open till
+        and trolleys queue for it.
+      operationId: closeTill
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The till now and where its queue went.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/TillChange" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/tills/{id}/payments:
+    parameters:
+      - $ref: "#/components/parameters/Till"
+    post:
+      tags: [live]
+      summary: Take payment for the trolley at the till (staff).
+      description: |
+        Idempotent on `payment_id`: the same id again (also after the bill was paid and after a
+        restart) answers the first payment (201) and pays nothing twice; the same id for another
+        trolley or till is 409. The amount must equal the bill's total (422); cash with
+        `tendered_minor` below the amount is 422, `tendered_minor` on a card payment is 422.
+        The trolley must be at this till (409). The payment is durable before the answer; then
+        the trolley leaves for the pickup bay.
+      operationId: takePayment
+      x-roles: [admin, cashier]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/PaymentRequest" }
+      responses:
+        "201":
+          description: Paid (or the same payment again).
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Payment" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/obstacles:
+    post:
+      tags: [live]
+      summary: People or things a sensor sees on the floor.
+      description: |
+        Each item enters every planner's world until its `ttl_ms` runs out. A report replaces
+        what the same device reported before under the same `source`. Numbers must be finite,
+        `radius_m` 0.05–3, `ttl_ms` 100–60000, at most 256 items (422 otherwise).
+      operationId: reportObstacles
+      x-roles: [admin, trolley]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/ObstacleReport" }
+      responses:
+        "202":
+          description: Taken into the planners' world.
+          content:
+            application/json:
+              schema:
+                type: object
+                additionalProperties: false
+                required: [accepted]
+                properties:
+                  accepted: { type: integer, minimum: 0 }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/bills/{id}:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: Bill id.
+        schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+    get:
+      tags: [live]
+      summary: A bill by id, also a paid one (receipts; staff).
+      operationId: getBillById
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The bill; `payment` once paid.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Bill" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
+  # --- Cashier login, accounts and token rotation (issue 6) ---
+  /api/v1/sessions:
+    post:
+      tags: [login]
+      summary: Log a cashier in with username and password.
+      description: |
+        Answers the session and sets the `tillway_session` cookie (`HttpOnly; SameSite=Strict;
+        Path=/; Max-Age` = the session lifetime, `TILLWAY_SESSION_TTL_MS`, default 12 h).
+        The session works wherever a cashier token does, by that cookie or by
+        `Authorization: Bearer <token>`. Wrong username or password: 401 (the same answer for
+        both). Failed logins are limited per account and per client address: past the limit
+        every attempt, right or wrong, is 429 with `Retry-After` until the window ends.
+      operationId: login
+      security: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [username, password]
+              properties:
+                username: { type: string }
+                password: { type: string }
+      responses:
+        "201":
+          description: Logged in.
+          headers:
+            Set-Cookie:
+              schema: { type: string }
+              description: "`tillway_session=<token>; HttpOnly; SameSite=Strict; Path=/; Max-Age=<s>`"
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/NewSession" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/CrossOrigin" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/sessions/current:
+    get:
+      tags: [login]
+      summary: The caller's login session.
+      description: 401 unless the caller is a live login session (a device token is not one).
+      operationId: currentSession
+      x-roles: [cashier]
+      x-session-only: true
+      responses:
+        "200":
+          description: The session.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Session" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+    delete:
+      tags: [login]
+      summary: Log out; the session stops working at once, on open WebSockets too.
+      operationId: logout
+      x-roles: [cashier]
+      x-session-only: true
+      responses:
+        "204":
+          description: Logged out; the cookie is cleared (`Max-Age=0`).
+          headers:
+            Set-Cookie:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/CrossOrigin" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/cashiers/{username}:
+    parameters:
+      - name: username
+        in: path
+        required: true
+        schema: { type: string }
+    put:
+      tags: [admin]
+      summary: Create a cashier account or set its password (admin); ends its sessions.
+      description: |
+        A username is 1–64 of letters, digits, `.`, `_`, `-`; a password 12–256 characters
+        (422 otherwise). Only an argon2id hash of the password is stored. Every session of the
+        account ends at once.
+      operationId: setCashier
+      x-roles: [admin]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [password]
+              properties:
+                password: { type: string, minLength: 12, maxLength: 256 }
+      responses:
+        "200":
+          description: Password set.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CashierAccount" }
+        "201":
+          description: Account created.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CashierAccount" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+    delete:
+      tags: [admin]
+      summary: Delete a cashier account and its sessions (admin).
+      operationId: deleteCashier
+      x-roles: [admin]
+      responses:
+        "204": { description: Deleted. }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/devices/{id}/rotate:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        schema: { type: integer, minimum: -9223372036854775808, maximum: 9223372036854775807 }
+    post:
+      tags: [admin]
+      summary: Give a device a new token (admin); the old one is 401 at once.
+      description: |
+        The answer is the only time the new token is shown. Open WebSockets authenticated with
+        the old token close (code 4401). A revoked or unknown device is 404. No body is read.
+      operationId: rotateDevice
+      x-roles: [admin]
+      responses:
+        "200":
+          description: The device with its new token.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/NewDevice" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  # --- end of the login block ---
 components:
   securitySchemes:
     bearer:
       type: http
       scheme: bearer
-      description: A device token, `tw_` and 64 hex digits.
+      description: A device token, `tw_` and 64 hex digits, or a login session's, `tws_` and 64.
+    sessionCookie:
+      type: apiKey
+      in: cookie
+      name: tillway_session
+      description: A cashier's login session (`POST /api/v1/sessions`).
   parameters:
     Trolley:
       name: n
@@ -853,7 +1297,34 @@ components:
       required: true
       description: Trolley number.
       schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+    Till:
+      name: id
+      in: path
+      required: true
+      description: Till id (1-based, as in the map's `tills`).
+      schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
   schemas:
+    NewSession:
+      type: object
+      required: [username, role, expires_at_ms, token]
+      properties:
+        username: { type: string }
+        role: { const: cashier }
+        expires_at_ms: { type: integer }
+        token: { type: string, pattern: "^tws_[0-9a-f]{64}$" }
+    Session:
+      type: object
+      required: [username, role, expires_at_ms]
+      properties:
+        username: { type: string }
+        role: { const: cashier }
+        expires_at_ms: { type: integer }
+    CashierAccount:
+      type: object
+      required: [username, created]
+      properties:
+        username: { type: string }
+        created: { type: boolean }
     StoreMap:
       type: object
       description: A store floor (`geometry::store_map::StoreMap`); frame x east, y north, metres.
@@ -1488,6 +1959,110 @@ components:
               line: { type: integer, minimum: 0 }
               reason: { type: string }
     # -- end of the cashier dashboard block --
+    # --- The living store (engineer "live").
+    TripPhase:
+      enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released]
+    TrolleyState:
+      type: object
+      required: [number, phase, pose, lines, device, stopped]
+      properties:
+        number: { type: integer, minimum: 1 }
+        phase:
+          description: Null while the trolley is free (no trip).
+          oneOf:
+            - $ref: "#/components/schemas/TripPhase"
+            - type: "null"
+        pose:
+          type: object
+          required: [x, y, heading_rad]
+          properties:
+            x: { type: number, description: "East [m]." }
+            y: { type: number, description: "North [m]." }
+            heading_rad: { type: number }
+            speed_mps: { type: number }
+        till: { type: integer, minimum: 1 }
+        queue_position: { type: integer, minimum: 0, description: "1 = next; 0 = at the till." }
+        lines: { type: integer, minimum: 0, description: "Lines on its bill (from checkout)." }
+        device: { type: boolean, description: "A device drives it (else the server does)." }
+        stopped: { type: boolean, description: "Stopped: its device's pose went stale." }
+    TillState:
+      type: object
+      required: [id, name, open, serving, queue]
+      properties:
+        id: { type: integer, minimum: 1 }
+        name: { type: string }
+        open: { type: boolean }
+        serving: { type: [integer, "null"], description: "The trolley at (or entering) the till." }
+        queue:
+          type: array
+          description: Head first.
+          items:
+            type: object
+            required: [trolley, queue_position, lines, estimated_wait_ms]
+            properties:
+              trolley: { type: integer, minimum: 1 }
+              queue_position: { type: integer, minimum: 1 }
+              lines: { type: integer, minimum: 0 }
+              estimated_wait_ms:
+                type: integer
+                minimum: 0
+                description: The cashier's work on the trolley served and on those ahead.
+    TillChange:
+      type: object
+      required: [till, moved]
+      properties:
+        till: { $ref: "#/components/schemas/TillState" }
+        moved:
+          type: array
+          items:
+            type: object
+            required: [trolley, from, to]
+            properties:
+              trolley: { type: integer }
+              from: { type: integer }
+              to: { type: integer }
+    PaymentRequest:
+      type: object
+      additionalProperties: false
+      required: [trolley, method, amount_minor, payment_id]
+      properties:
+        trolley: { type: integer, minimum: 1 }
+        method: { enum: [card, cash] }
+        amount_minor: { type: integer, minimum: 0, description: "Must equal the bill's total." }
+        payment_id: { type: string, minLength: 1, maxLength: 64, pattern: "^[!-~]+$", description: "The till's idempotency key." }
+        tendered_minor: { type: integer, minimum: 0, description: "Cash handed over (cash only)." }
+    Payment:
+      type: object
+      required: [payment_id, till, trolley, method, amount_minor, bill_id]
+      properties:
+        payment_id: { type: string }
+        till: { type: integer }
+        trolley: { type: integer }
+        method: { type: string }
+        amount_minor: { type: integer, minimum: 0 }
+        tendered_minor: { type: integer, minimum: 0 }
+        change_minor: { type: integer, minimum: 0 }
+        bill_id: { type: integer, description: "GET /api/v1/bills/{id} for the receipt." }
+    ObstacleReport:
+      type: object
+      additionalProperties: false
+      required: [items]
+      properties:
+        source: { type: string, minLength: 1, maxLength: 64, description: "Which sensor of the device." }
+        items:
+          type: array
+          maxItems: 256
+          items:
+            type: object
+            additionalProperties: false
+            required: [x, y, vx, vy, radius_m, ttl_ms]
+            properties:
+              x: { type: number, description: "[m]" }
+              y: { type: number, description: "[m]" }
+              vx: { type: number, description: "[m/s]" }
+              vy: { type: number, description: "[m/s]" }
+              radius_m: { type: number, minimum: 0.05, maximum: 3 }
+              ttl_ms: { type: integer, minimum: 100, maximum: 60000 }
   responses:
     BadRequest:
       description: Malformed request (JSON syntax, path or query parameters).
@@ -1530,7 +2105,27 @@ components:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }
     Unavailable:
-      description: The database cannot take the request now; retry.
+      description: |
+        The database cannot take the request now, or the server is handling as many requests
+        as `TILLWAY_MAX_IN_FLIGHT` allows (then with `Retry-After`); retry.
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    TooManyRequests:
+      description: |
+        This caller is over its limit (requests a second per device or login, or failed
+        logins per account or address); `Retry-After` says in how many seconds to retry.
+      headers:
+        Retry-After:
+          schema: { type: integer, minimum: 1 }
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
+    CrossOrigin:
+      description: |
+        A request carrying the session cookie (and no `Authorization`) with an unsafe method,
+        or a WebSocket upgrade, whose `Origin` is neither this server's nor in
+        `TILLWAY_ALLOWED_ORIGINS`.
       content:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }

@@ -5,10 +5,12 @@
 //! integration suite, which runs on both backends: `Any` has no compile-time query checks.
 
 pub mod bills;
+pub mod cashiers;
 pub mod devices;
 pub mod maps;
 pub mod products;
 pub mod stores;
+pub mod trips;
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
