@@ -15,8 +15,11 @@ pub struct MapVersion {
 }
 
 const LATEST: &str = "select version, map, created_ms from store_map order by version desc limit 1";
-const MAX_VERSION: &str = "select coalesce(max(version), 0) from store_map";
-const INSERT: &str = "insert into store_map (version, map, created_ms) values ($1, $2, $3)";
+/// One statement, so on SQLite it takes the write lock at once: a read-then-write transaction
+/// fails with SQLITE_BUSY (which busy_timeout cannot wait for) when another writer commits
+/// between its read and its write.
+const INSERT_NEXT: &str = "insert into store_map (version, map, created_ms) \
+     select coalesce(max(version), 0) + 1, $1, $2 from store_map returning version";
 
 /// The current (highest) version, if any map was ever stored.
 pub async fn latest(db: &Db) -> Result<Option<MapVersion>, sqlx::Error> {
@@ -32,20 +35,15 @@ pub async fn latest(db: &Db) -> Result<Option<MapVersion>, sqlx::Error> {
     .transpose()
 }
 
-/// Stores `map` as the next version, in one transaction; returns it. Two writers racing for the
+/// Stores `map` as the next version, in one statement; returns it. Two writers racing for the
 /// same version collide on the primary key (409), so no version is ever overwritten.
 pub async fn insert_next(db: &Db, map: &StoreMap, now_ms: i64) -> Result<MapVersion, sqlx::Error> {
     let text = serde_json::to_string(map).map_err(|e| sqlx::Error::Encode(Box::new(e)))?;
-    let mut tx = db.pool().begin().await?;
-    let (max,): (i64,) = sqlx::query_as(MAX_VERSION).fetch_one(&mut *tx).await?;
-    let version = max + 1;
-    sqlx::query(INSERT)
-        .bind(version)
+    let (version,): (i64,) = sqlx::query_as(INSERT_NEXT)
         .bind(text)
         .bind(now_ms)
-        .execute(&mut *tx)
+        .fetch_one(db.pool())
         .await?;
-    tx.commit().await?;
     Ok(MapVersion {
         version,
         created_ms: now_ms,
