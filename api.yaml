@@ -140,7 +140,7 @@ paths:
               additionalProperties: false
               required: [number]
               properties:
-                number: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+                number: { type: integer, minimum: 1, maximum: 4294967295, description: "Trolley numbers fit 32 bits (the live store counts them so)." }
       responses:
         "201":
           description: Added.
@@ -2079,6 +2079,8 @@ components:
         amount_minor: { type: integer, minimum: 0, description: "Must equal the bill's total." }
         payment_id: { type: string, minLength: 1, maxLength: 64, pattern: "^[!-~]+$", description: "The till's idempotency key." }
         tendered_minor: { type: integer, minimum: 0, description: "Cash handed over (cash only)." }
+      if: { required: [method], properties: { method: { const: card } } }
+      then: { not: { required: [tendered_minor] } }
     Payment:
       type: object
       required: [payment_id, till, trolley, method, amount_minor, bill_id]
@@ -2105,10 +2107,10 @@ components:
             additionalProperties: false
             required: [x, y, vx, vy, radius_m, ttl_ms]
             properties:
-              x: { type: number, description: "[m]" }
-              y: { type: number, description: "[m]" }
-              vx: { type: number, description: "[m/s]" }
-              vy: { type: number, description: "[m/s]" }
+              x: { type: number, minimum: -1000000, maximum: 1000000, description: "[m]" }
+              y: { type: number, minimum: -1000000, maximum: 1000000, description: "[m]" }
+              vx: { type: number, minimum: -100, maximum: 100, description: "[m/s]" }
+              vy: { type: number, minimum: -100, maximum: 100, description: "[m/s]" }
               radius_m: { type: number, minimum: 0.05, maximum: 3 }
               ttl_ms: { type: integer, minimum: 100, maximum: 60000 }
   responses:

@@ -185,9 +185,9 @@ impl Devices {
 
     /// Adds trolley `n` (409 when it exists).
     pub async fn add_trolley(&self, db: &Db, n: i64) -> Result<(), ApiError> {
-        if n <= 0 {
+        if n <= 0 || u32::try_from(n).is_err() {
             return Err(ApiError::Invalid(
-                "a trolley number is a positive integer".into(),
+                "a trolley number is an integer from 1 to 4294967295".into(),
             ));
         }
         if self.trolley_exists(n) {
