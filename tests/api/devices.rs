@@ -49,6 +49,23 @@ async fn admin_makes_trolleys_and_devices(app: TestApp) {
         .post("/api/v1/trolleys", &admin, json!({"number": 21}))
         .await;
     assert_eq!(r.status, 409);
+    // Beyond 32 bits the live store cannot count it: refused before anything is written.
+    let r = app
+        .post(
+            "/api/v1/trolleys",
+            &admin,
+            json!({"number": 4_294_967_296_i64}),
+        )
+        .await;
+    assert_eq!(r.status, 422, "{}", r.text);
+    let r = app
+        .post(
+            "/api/v1/trolleys",
+            &admin,
+            json!({"number": 4_294_967_296_i64}),
+        )
+        .await;
+    assert_eq!(r.status, 422, "nothing half-written (else 409): {}", r.text);
     let r = app
         .post(
             "/api/v1/devices",
