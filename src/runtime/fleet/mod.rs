@@ -259,6 +259,7 @@ impl Fleet {
                 trolley: n,
                 pos: start,
                 vel: Vector2::zeros(),
+                at: None,
             });
             reg.insert(
                 n,

@@ -280,22 +280,21 @@ impl TrolleyTask {
                 }
             };
             // A device moving to its waypoint is on the board at the waypoint, as a simulated
-            // trolley is at its step at once: its reported pose lags a round trip behind, and
-            // neighbours planning against that lagging pose stepped into the gap (measured:
-            // 7 cm overlaps with 30 device-driven trolleys in tests/api/ws.rs).
-            let (board_pos, board_vel) = if !dev.connected {
-                (Point2::new(pose.x, pose.y), vel)
+            // trolley is at its step at once, and also where it last reported itself: it is
+            // somewhere between the two. With only the reported pose (a round trip behind)
+            // neighbours stepped into the gap; with only the waypoint, into where a lagging
+            // device still was (both measured with 30 device-driven trolleys, tests/api/ws.rs).
+            let said = Point2::new(pose.x, pose.y);
+            if !dev.connected {
+                self.board.set(self.idx, said, vel);
             } else if !stopped && mode == DriveMode::Moving {
-                (target, vel)
+                self.board.set_driven(self.idx, target, vel, said);
             } else {
                 let h = pose.heading_rad;
                 let v = if stopped { 0.0 } else { pose.speed_mps };
-                (
-                    Point2::new(pose.x, pose.y),
-                    Vector2::new(h.cos(), h.sin()) * v,
-                )
-            };
-            self.board.set(self.idx, board_pos, board_vel);
+                self.board
+                    .set(self.idx, said, Vector2::new(h.cos(), h.sin()) * v);
+            }
             let changed = mode != last_mode || matches!(mode, DriveMode::Moving);
             last_mode = mode;
             if changed {

@@ -249,6 +249,9 @@ pub struct BoardEntry {
     pub pos: Point2<Real>,
     /// Velocity [m/s].
     pub vel: Vector2<Real>,
+    /// Where its device last said it is, while a device drives it to `pos` (its waypoint): the
+    /// trolley is somewhere between the two, so neighbours keep clear of both [m].
+    pub at: Option<Point2<Real>>,
 }
 
 /// Latest pose of every trolley, shared by all tasks (one slot per trolley).
@@ -272,6 +275,17 @@ impl Board {
         if let Some(e) = v.get_mut(idx) {
             e.pos = pos;
             e.vel = vel;
+            e.at = None;
+        }
+    }
+
+    /// Updates the slot of a trolley a device drives: going to `pos`, last reported at `at`.
+    pub fn set_driven(&self, idx: usize, pos: Point2<Real>, vel: Vector2<Real>, at: Point2<Real>) {
+        let mut v = self.entries.write().unwrap_or_else(|p| p.into_inner());
+        if let Some(e) = v.get_mut(idx) {
+            e.pos = pos;
+            e.vel = vel;
+            e.at = Some(at);
         }
     }
 
@@ -310,6 +324,15 @@ impl Board {
                 continue;
             }
             if let Ok(shape) = Obstacle::circle([0.0, 0.0], radius) {
+                if let Some(a) = e.at {
+                    out.push(MovingObstacle::new(
+                        shape.clone(),
+                        a.coords,
+                        a.coords,
+                        Vector2::zeros(),
+                        ObstacleKind::Trolley,
+                    ));
+                }
                 out.push(MovingObstacle::new(
                     shape,
                     e.pos.coords,
