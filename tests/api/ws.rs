@@ -508,7 +508,7 @@ async fn drive(
     start: Option<[f64; 2]>,
     until: impl Fn(&str) -> bool,
     deadline: Duration,
-    mut on_phase: impl FnMut(&str) -> Option<tokio::task::JoinHandle<()>>,
+    mut on_phase: impl FnMut(&str, Option<u64>) -> Option<tokio::task::JoinHandle<()>>,
     reported: Option<Reported>,
 ) -> (Vec<String>, Option<u64>) {
     let mut phases: Vec<String> = Vec::new();
@@ -553,7 +553,7 @@ async fn drive(
                         till = v["till"].as_u64().or(till);
                         if phases.last() != Some(&p) {
                             phases.push(p.clone());
-                            pending.extend(on_phase(&p));
+                            pending.extend(on_phase(&p, till));
                             if until(&p) {
                                 for h in pending {
                                     let _ = h.await;
@@ -635,7 +635,7 @@ async fn a_trolley_follows_its_waypoints_from_an_aisle_to_the_till(app: TestApp)
         Some([f64::from(aisle.x), f64::from(aisle.y)]),
         |p| p == "at_till",
         Duration::from_secs(120),
-        |_| None,
+        |_, _| None,
         None,
     )
     .await;
@@ -701,6 +701,54 @@ fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
 
 /// Trolley footprint of the demo store [m].
 const R: f64 = 0.25;
+
+/// A cashier taking card payments over `POST /api/v1/tills/{id}/payments`, from inside tasks.
+#[derive(Clone)]
+struct Payer {
+    http: reqwest::Client,
+    base: String,
+    cashier: String,
+}
+
+impl Payer {
+    fn of(app: &TestApp) -> Self {
+        Self {
+            http: app.http.clone(),
+            base: app.url(""),
+            cashier: app.cashier(),
+        }
+    }
+
+    /// Pays trolley `n`'s bill in full by card at `till`.
+    async fn card(&self, n: i64, till: u64) {
+        let bill: Value = self
+            .http
+            .get(format!("{}/api/v1/trolleys/{n}/bill", self.base))
+            .bearer_auth(&self.cashier)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let body = json!({
+            "trolley": n,
+            "method": "card",
+            "amount_minor": bill["total_minor"],
+            "payment_id": format!("pay-{n}"),
+        });
+        let r = self
+            .http
+            .post(format!("{}/api/v1/tills/{till}/payments", self.base))
+            .bearer_auth(&self.cashier)
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
+        let status = r.status().as_u16();
+        assert_eq!(status, 201, "{}", r.text().await.unwrap());
+    }
+}
 /// Positions are sampled while the trolleys move asynchronously: this much slack [m].
 const EPS: f64 = 0.02;
 
@@ -808,7 +856,7 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
         let http = app.http.clone();
         let url = app.url(&format!("/api/v1/trolleys/{n}/bill/scans"));
         let cashier = app.cashier();
-        let fleet = fleet.clone();
+        let pay = Payer::of(&app);
         let reported = reported.clone();
         runs.spawn(async move {
             // Checkouts spread over one simulated minute (15 s at 4× speed).
@@ -820,10 +868,10 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
                     Some(start),
                     |p| p == "paid",
                     Duration::from_secs(300),
-                    |p| {
+                    |p, till| {
                         (p == "at_till").then(|| {
-                            let fleet = fleet.clone();
-                            tokio::spawn(async move { fleet.paid(n as u32).await.unwrap() })
+                            let pay = pay.clone();
+                            tokio::spawn(async move { pay.card(n, till.expect("at a till")).await })
                         })
                     },
                     Some(reported.clone()),
@@ -896,7 +944,6 @@ async fn checkout(app: &TestApp, n: i64) -> u64 {
 on_both!(closing_a_till_with_a_queue_sends_it_to_the_others);
 
 async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
-    let fleet = fleet(&app);
     let mut dash = Ws::connect(&app, "/api/v1/dashboard/ws", Some(&app.cashier()))
         .await
         .unwrap();
@@ -915,7 +962,21 @@ async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
         .map(|(n, _)| *n)
         .collect();
     assert!(queued.len() >= 2, "{till_of:?}");
-    let moved = fleet.close_till(closing as u32).await.unwrap();
+    let r = app
+        .post(
+            &format!("/api/v1/tills/{closing}/close"),
+            &app.cashier(),
+            json!({}),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    // (trolley, to): where each queued trolley went.
+    let moved: Vec<(u64, u64)> = r.body["moved"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| (m["trolley"].as_u64().unwrap(), m["to"].as_u64().unwrap()))
+        .collect();
     assert!(!moved.is_empty(), "closing till {closing} moved nobody");
     // The board shows it closed, with nobody waiting, and the moved trolleys elsewhere.
     let deadline = Instant::now() + WAIT;
@@ -927,13 +988,12 @@ async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
         let b = board.next_of("board").await;
         let tills = b["tills"].as_array().unwrap();
         let closed = tills.iter().find(|t| t["id"] == closing).unwrap();
-        let elsewhere = moved.iter().all(|m| {
-            let t = u64::from(m.to.till);
+        let elsewhere = moved.iter().all(|&(n, t)| {
             t != closing
                 && tills.iter().any(|x| {
                     x["id"] == t
-                        && (x["serving"] == json!(m.trolley)
-                            || x["queue"].as_array().unwrap().contains(&json!(m.trolley)))
+                        && (x["serving"] == json!(n)
+                            || x["queue"].as_array().unwrap().contains(&json!(n)))
                 })
         });
         if closed["open"] == false && closed["queue"].as_array().unwrap().is_empty() && elsewhere {
@@ -951,10 +1011,7 @@ async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
     // The dashboard heard of each move as a phase with its new till.
     let mut told: BTreeMap<u64, u64> = BTreeMap::new();
     let deadline = Instant::now() + WAIT;
-    while moved
-        .iter()
-        .any(|m| told.get(&u64::from(m.trolley)) != Some(&u64::from(m.to.till)))
-    {
+    while moved.iter().any(|(n, t)| told.get(n) != Some(t)) {
         assert!(
             Instant::now() < deadline,
             "moves not told: {told:?} {moved:?}"
@@ -1072,4 +1129,93 @@ async fn a_dashboard_that_never_reads_does_not_delay_a_trolleys_waypoints(app: T
         "a waypoint gap of {worst:?}"
     );
     drop(stuck);
+}
+
+/// Each till's line as the board shows it: the trolley served, then the queue, head first.
+async fn lines_on_the_board(app: &TestApp) -> BTreeMap<u64, Vec<u64>> {
+    let mut board = Ws::connect(app, "/api/v1/display/ws", None).await.unwrap();
+    let b = board.next_of("board").await;
+    b["tills"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| {
+            let line = t["serving"]
+                .as_u64()
+                .into_iter()
+                .chain(
+                    t["queue"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|q| q.as_u64().unwrap()),
+                )
+                .collect();
+            (t["id"].as_u64().unwrap(), line)
+        })
+        .collect()
+}
+
+on_both!(a_restart_with_trolleys_in_the_queue_keeps_them_there);
+
+async fn a_restart_with_trolleys_in_the_queue_keeps_them_there(app: TestApp) {
+    let settings = [("TILLWAY_SIM_SPEED", "4"), ("TILLWAY_TICK_MS", "50")];
+    let app = restart_with(app, &settings).await;
+    for n in 1..=7 {
+        checkout(&app, n).await;
+    }
+    // Until every one of them has reached its queue (or, at its head, its till).
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let snap = fleet(&app).snapshot().await.unwrap();
+        let waiting = snap
+            .trolleys
+            .iter()
+            .filter(|t| {
+                use tillway::domain::trip::TripPhase::*;
+                matches!(t.phase.phase, Some(Queued | ToTill | AtTill))
+            })
+            .count();
+        if waiting == 7 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "only {waiting} of 7 queued");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let before = lines_on_the_board(&app).await;
+    assert!(
+        before.values().filter(|l| l.len() >= 2).count() >= 1,
+        "{before:?}"
+    );
+    let mut phases = BTreeMap::new();
+    for n in 1..=7u32 {
+        let info = fleet(&app).trolley(n).await.unwrap().phase;
+        phases.insert(n, (info.till, info.queue_position));
+    }
+    let db = app.stop().await;
+    let app = TestApp::start_on(db, &settings).await;
+    assert_eq!(lines_on_the_board(&app).await, before);
+    // Each trolley's own socket opens with its trip as it was: same till, same place.
+    for n in 1..=7i64 {
+        let mut ws = Ws::connect(
+            &app,
+            &format!("/api/v1/trolleys/{n}/ws"),
+            Some(&app.trolley(n)),
+        )
+        .await
+        .unwrap();
+        let first = ws.next().await;
+        assert_eq!(first["type"], "phase");
+        let (till, place) = phases[&(n as u32)];
+        assert_eq!(
+            first["till"].as_u64(),
+            till.map(u64::from),
+            "trolley {n}: {first}"
+        );
+        let got = first["queue_position"].as_u64();
+        assert!(
+            got <= place.map(u64::from),
+            "trolley {n} lost its place: {first}, was {place:?}"
+        );
+    }
 }

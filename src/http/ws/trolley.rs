@@ -279,31 +279,12 @@ impl Inbox for TrolleyInbox {
 }
 
 impl TrolleyInbox {
-    /// The checkout button: what `POST /api/v1/trolleys/{n}/checkout` does.
+    /// The checkout button: what `POST /api/v1/trolleys/{n}/checkout` does (the same code).
     async fn checkout(&self) -> Result<(), String> {
-        let bill = self
-            .st
-            .bills
-            .checkout(i64::from(self.n))
+        crate::runtime::shop::checkout(&self.st, i64::from(self.n))
             .await
-            .map_err(|e| e.to_string())?;
-        let lines = u32::try_from(bill.view.lines.len()).unwrap_or(u32::MAX);
-        match self.fleet.checkout(self.n, lines).await {
-            Ok(_) => Ok(()),
-            Err(refused) => {
-                // Pressed again: already on its way to (or at) a till.
-                let view = self
-                    .fleet
-                    .trolley(self.n)
-                    .await
-                    .map_err(|e| e.to_string())?;
-                if view.phase.till.is_some() {
-                    Ok(())
-                } else {
-                    Err(refused.to_string())
-                }
-            }
-        }
+            .map(|_| ())
+            .map_err(|e| e.to_string())
     }
 }
 
