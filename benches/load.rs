@@ -203,6 +203,10 @@ async fn interrupted() -> &'static str {
 }
 
 async fn run(mode: Mode, opts: Opts) -> anyhow::Result<()> {
+    if matches!(mode, Mode::Ws) {
+        // Its own setup and table (no HTTP connections, no ceilings).
+        return ws::run(&opts).await;
+    }
     let timing = opts.timing();
     let mut table = Table::default();
     let load_before = loadavg();
@@ -211,7 +215,7 @@ async fn run(mode: Mode, opts: Opts) -> anyhow::Result<()> {
         opts.connections, opts.warmup, opts.duration
     );
     match mode {
-        Mode::Ws => return ws::run(&opts).await,
+        Mode::Ws => {}
         Mode::CeilingHttp => table.ceiling_http(ceiling::http(timing, opts.connections).await),
         Mode::CeilingSqlite => {
             let dir = tempfile::Builder::new().prefix("tillway-load-").tempdir()?;
