@@ -124,6 +124,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
     post:
       tags: [admin]
@@ -518,8 +519,10 @@ paths:
         The trolley's button, its scanner, a cashier or an admin. The bill freezes (later scans
         and voids are 409), the open till with the earliest estimated finish is chosen and the
         trolley's trip starts (`to_queue`). Pressing it again answers the same bill and the
-        trolley's current till and queue position. An empty bill cannot be submitted (409);
-        neither can any bill while the store has no map (409).
+        trolley's current till and queue position (without `estimated_*`). An empty bill cannot
+        be submitted (409); neither can any bill while the store has no map (409). When no till
+        is open (or the trolley's previous trip is still running) the answer is 409 and the bill
+        stays `submitted`: pressing again queues it (so does a restart).
       operationId: checkout
       x-roles: [admin, cashier, scanner, trolley]
       x-trolley-bound: true
@@ -738,6 +741,37 @@ paths:
         "422": { $ref: "#/components/responses/Invalid" }
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/people:
+    get:
+      tags: [cashier]
+      summary: The people on the floor now, as the planners avoid them (staff; for the map).
+      description: |
+        Everybody the store's sensors (`POST /api/v1/obstacles`), the trolleys' sensors and the
+        simulated shoppers report, while their reports live. 409 while the store has no map.
+      operationId: listPeople
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The people.
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  type: object
+                  additionalProperties: false
+                  required: [x, y, vx, vy, radius_m]
+                  properties:
+                    x: { type: number, description: "East [m]." }
+                    y: { type: number, description: "North [m]." }
+                    vx: { type: number, description: "[m/s]" }
+                    vy: { type: number, description: "[m/s]" }
+                    radius_m: { type: number, minimum: 0 }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   # -- end of the cashier dashboard block --
 
   # --- WebSockets (engineer ws): upgrades here, every message under components/schemas Ws*,
@@ -810,6 +844,8 @@ paths:
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
         "426": { $ref: "#/components/responses/UpgradeRequired" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/dashboard/ws:
     get:
       tags: [live]
@@ -869,6 +905,8 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "409": { $ref: "#/components/responses/Conflict" }
         "426": { $ref: "#/components/responses/UpgradeRequired" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/display/ws:
     get:
       tags: [live]
@@ -894,6 +932,7 @@ paths:
         "101": { description: "Switching Protocols: the WebSocket is open." }
         "409": { $ref: "#/components/responses/Conflict" }
         "426": { $ref: "#/components/responses/UpgradeRequired" }
+        "503": { $ref: "#/components/responses/Unavailable" }
 
   # --- The living store (engineer "live"): trolleys and tills now, payments, obstacles, receipts.
   /api/v1/trolleys/{n}:
@@ -916,6 +955,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/tills:
     get:
@@ -934,6 +974,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/tills/{id}:
     parameters:
@@ -954,6 +995,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/tills/{id}/call:
     parameters:
@@ -981,6 +1023,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/tills/{id}/open:
     parameters:
@@ -1002,6 +1045,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/tills/{id}/close:
     parameters:
@@ -1025,6 +1069,7 @@ paths:
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/tills/{id}/payments:
     parameters:
@@ -1060,6 +1105,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/obstacles:
     post:
@@ -1094,6 +1140,7 @@ paths:
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
         "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/bills/{id}:
     parameters:
@@ -1117,6 +1164,7 @@ paths:
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   # --- Cashier login, accounts and token rotation (issue 6) ---
@@ -1200,13 +1248,13 @@ paths:
       - name: username
         in: path
         required: true
-        schema: { type: string }
+        schema: { type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$" }
     put:
       tags: [admin]
       summary: Create a cashier account or set its password (admin); ends its sessions.
       description: |
-        A username is 1–64 of letters, digits, `.`, `_`, `-`; a password 12–256 characters
-        (422 otherwise). Only an argon2id hash of the password is stored. Every session of the
+        A username is 1–64 of letters, digits, `.`, `_`, `-`, starting with a letter or digit; a
+        password 12–256 characters (422 otherwise). Only an argon2id hash of the password is stored. Every session of the
         account ends at once.
       operationId: setCashier
       x-roles: [admin]

@@ -51,13 +51,8 @@ async fn scan(
     access: TrolleyAccess<TrolleyScanners>,
     AppJson(body): AppJson<ScanRequest>,
 ) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
-    let n = access.trolley;
-    let answer = shop::scan(&st, n, body.scan_id, &body.code, body.quantity).await;
-    if let Err(ApiError::NotFound { .. }) = &answer {
-        // An unknown code: the till audit counts these (see runtime::audit).
-        st.audits.unknown_scan(n);
-    }
-    Ok((StatusCode::CREATED, Json(answer?)))
+    let answer = shop::scan(&st, access.trolley, body.scan_id, &body.code, body.quantity).await?;
+    Ok((StatusCode::CREATED, Json(answer)))
 }
 
 async fn void(

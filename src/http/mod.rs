@@ -15,6 +15,7 @@ pub mod live;
 pub mod map;
 pub mod products;
 pub mod security;
+pub mod serve;
 pub mod sessions;
 pub mod simulations;
 pub mod ws;
@@ -31,7 +32,6 @@ use axum::response::Response;
 use tower_http::request_id::{
     MakeRequestId, PropagateRequestIdLayer, RequestId, SetRequestIdLayer,
 };
-use tower_http::services::ServeDir;
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
@@ -70,7 +70,7 @@ pub fn router(state: AppState) -> Router {
         .merge(cashier::router())
         // The living store (engineer "live").
         .merge(live::router())
-        .fallback_service(ServeDir::new(static_dir()))
+        .fallback_service(cashier::static_files())
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(
             StatusCode::SERVICE_UNAVAILABLE,

@@ -259,7 +259,7 @@ impl Fleet {
                 trolley: n,
                 pos: start,
                 vel: Vector2::zeros(),
-                at: None,
+                trail: None,
             });
             reg.insert(
                 n,
