@@ -313,8 +313,9 @@ impl Board {
 
     /// Pushes the other trolleys within `range` of `at` onto `out`, as moving obstacles
     /// predicted `dt_s` ahead. A device-driven trolley on its way to its waypoint is pushed
-    /// twice, at the waypoint and at its last reported position (its trail), both moving with
-    /// its velocity: the device is somewhere between them, a round trip behind the plan.
+    /// twice: at the waypoint, moving with its velocity, and standing at its last reported
+    /// position (its trail): the device is somewhere between them, a round trip behind the plan,
+    /// and a device that lags more is still at its trail, not where its velocity would take it.
     pub fn neighbours(
         &self,
         me: usize,
@@ -332,14 +333,15 @@ impl Board {
             }
             let trail = e
                 .trail
-                .filter(|t| (t - e.pos).norm_squared() > TRAIL_MIN_M * TRAIL_MIN_M);
-            for p in std::iter::once(e.pos).chain(trail) {
+                .filter(|t| (t - e.pos).norm_squared() > TRAIL_MIN_M * TRAIL_MIN_M)
+                .map(|t| (t, Vector2::zeros()));
+            for (p, v) in std::iter::once((e.pos, e.vel)).chain(trail) {
                 if let Ok(shape) = Obstacle::circle([0.0, 0.0], radius) {
                     out.push(MovingObstacle::new(
                         shape,
                         p.coords,
-                        p.coords + e.vel * dt_s,
-                        e.vel,
+                        p.coords + v * dt_s,
+                        v,
                         ObstacleKind::Trolley,
                     ));
                 }
@@ -462,6 +464,51 @@ fn person_now(p: &Person, now: Instant, sim_speed: f64) -> (Point2<Real>, Vector
 mod tests {
     use super::*;
     use crate::geometry::demo_store;
+
+    #[test]
+    fn a_device_on_its_way_is_avoided_at_its_waypoint_and_standing_at_its_trail() {
+        let board = Board::default();
+        let me = board.insert(BoardEntry {
+            trolley: 1,
+            pos: Point2::new(0.0, 0.0),
+            vel: Vector2::zeros(),
+            trail: None,
+        });
+        let other = board.insert(BoardEntry {
+            trolley: 2,
+            pos: Point2::new(1.0, 0.0),
+            vel: Vector2::zeros(),
+            trail: None,
+        });
+        let vel = Vector2::new(1.0, 0.0);
+        board.set_with_trail(
+            other,
+            Point2::new(1.2, 0.0),
+            vel,
+            Some(Point2::new(1.0, 0.0)),
+        );
+        let mut out = Vec::new();
+        board.neighbours(me, Point2::new(0.0, 0.0), 4.0, 0.25, 0.5, &mut out);
+        assert_eq!(out.len(), 2, "the waypoint and the trail");
+        assert_eq!(out[0].now, Vector2::new(1.2, 0.0));
+        assert_eq!(out[0].next, Vector2::new(1.7, 0.0), "the waypoint moves on");
+        assert_eq!(out[1].now, Vector2::new(1.0, 0.0));
+        assert_eq!(out[1].next, out[1].now, "the trail stands");
+        // Arrived (no trail) or a trail on the waypoint itself: one obstacle.
+        board.set_with_trail(
+            other,
+            Point2::new(1.2, 0.0),
+            vel,
+            Some(Point2::new(1.2, 0.001)),
+        );
+        out.clear();
+        board.neighbours(me, Point2::new(0.0, 0.0), 4.0, 0.25, 0.5, &mut out);
+        assert_eq!(out.len(), 1);
+        board.set(other, Point2::new(1.2, 0.0), Vector2::zeros());
+        out.clear();
+        board.neighbours(me, Point2::new(0.0, 0.0), 4.0, 0.25, 0.5, &mut out);
+        assert_eq!(out.len(), 1);
+    }
 
     #[test]
     fn demo_store_spots_are_free_apart_and_clear_of_the_tills() {
