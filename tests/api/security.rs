@@ -112,6 +112,21 @@ async fn foreign_origins_may_not_write_with_the_cookie_or_open_websockets(app: T
     assert_eq!(r.status, 403);
     let r = with_cookie_from(&app, "DELETE", current, &secret, "https://ops.example").await;
     assert_eq!(r.status, 204, "an allowed origin passes: {}", r.text);
+    // And so do its WebSockets.
+    for (origin, status) in [("https://ops.example", 101), ("https://other.example", 403)] {
+        let res = app
+            .http
+            .get(app.url("/api/v1/display/ws"))
+            .header("connection", "upgrade")
+            .header("upgrade", "websocket")
+            .header("sec-websocket-version", "13")
+            .header("sec-websocket-key", "dGhlIHNhbXBsZSBub25jZQ==")
+            .header("origin", origin)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(res.status(), status, "a WebSocket from {origin}");
+    }
 }
 
 async fn preflight(app: &TestApp, origin: &str) -> reqwest::Response {

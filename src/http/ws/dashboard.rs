@@ -11,7 +11,6 @@
 
 use axum::extract::State;
 use axum::extract::ws::{WebSocketUpgrade, rejection::WebSocketUpgradeRejection};
-use axum::http::HeaderMap;
 use axum::response::Response;
 use serde::Serialize;
 use tokio::sync::broadcast::{self, error::RecvError};
@@ -38,11 +37,10 @@ impl Roles for DashboardViewers {
 pub(crate) async fn upgrade(
     State(st): State<AppState>,
     allowed: Allowed<DashboardViewers>,
-    headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     let fleet = st.live.fleet()?.clone();
-    let ws = super::accept(ws, &headers, &st.config.ws)?;
+    let ws = super::accept(ws, &st.config.ws)?;
     let tasks = st.tasks.clone();
     // Taken before the upgrade: a credential ended in between gives a cancelled guard.
     let revoked = st.auth_guard(&allowed.0);

@@ -7,7 +7,6 @@
 
 use axum::extract::State;
 use axum::extract::ws::{WebSocketUpgrade, rejection::WebSocketUpgradeRejection};
-use axum::http::HeaderMap;
 use axum::response::Response;
 use serde::Serialize;
 use tokio::sync::broadcast::{self, error::RecvError};
@@ -23,11 +22,10 @@ use crate::state::AppState;
 /// The upgrade: 409 (no map yet), 426.
 pub(crate) async fn upgrade(
     State(st): State<AppState>,
-    headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     let fleet = st.live.fleet()?.clone();
-    let ws = super::accept(ws, &headers, &st.config.ws)?;
+    let ws = super::accept(ws, &st.config.ws)?;
     let tasks = st.tasks.clone();
     Ok(ws.on_upgrade(move |socket| {
         tasks.track_future(async move {

@@ -4,7 +4,8 @@
 //!
 //! What every socket shares lives here:
 //! * the upgrade: auth and path checks run first (401, 403, 404, 409 as problem+json), then the
-//!   upgrade itself (a plain GET is answered 426); a browser `Origin` must be this server's;
+//!   upgrade itself (a plain GET is answered 426); a browser `Origin` must be this server's or
+//!   one of `TILLWAY_ALLOWED_ORIGINS` (the `security::check_origin` layer, before any handler);
 //! * one send task per socket ([`Control`] + [`Writer`]): the fleet's `watch` and `broadcast`
 //!   channels never wait for a client, so a slow client only ever delays itself; every write has
 //!   a timeout, after which the client is dropped;
@@ -29,7 +30,7 @@ use axum::extract::ws::{
     CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade,
     rejection::WebSocketUpgradeRejection,
 };
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Extension, Router};
 use futures::stream::{SplitSink, SplitStream};
@@ -75,14 +76,13 @@ pub fn router() -> Router<AppState> {
 }
 
 /// The upgrade itself, after every other check: 426 for a request that is not a WebSocket
-/// handshake, 403 for a browser page of another origin (cross-site WebSocket hijacking: a
-/// cookie travels with the handshake whatever page opens it).
+/// handshake. (A browser page of another origin was refused 403 before the handler, by
+/// `security::check_origin`: cross-site WebSocket hijacking, since a cookie travels with the
+/// handshake whatever page opens it; `TILLWAY_ALLOWED_ORIGINS` widens it.)
 pub(crate) fn accept(
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
-    headers: &HeaderMap,
     cfg: &WsConfig,
 ) -> Result<WebSocketUpgrade, ApiError> {
-    check_origin(headers)?;
     let ws = ws.map_err(|r| ApiError::Rejected {
         status: StatusCode::UPGRADE_REQUIRED,
         detail: format!(
@@ -93,29 +93,6 @@ pub(crate) fn accept(
     Ok(ws
         .max_message_size(cfg.max_message_bytes)
         .max_frame_size(cfg.max_message_bytes))
-}
-
-/// Without an `Origin` (devices, tools) anything goes; with one, its host must be the `Host`.
-fn check_origin(headers: &HeaderMap) -> Result<(), ApiError> {
-    let Some(origin) = headers.get(header::ORIGIN) else {
-        return Ok(());
-    };
-    let origin = origin.to_str().unwrap_or("");
-    let authority = origin
-        .split_once("://")
-        .map_or(origin, |(_, rest)| rest)
-        .trim_end_matches('/');
-    let host = headers
-        .get(header::HOST)
-        .and_then(|h| h.to_str().ok())
-        .unwrap_or("");
-    if !host.is_empty() && authority.eq_ignore_ascii_case(host) {
-        Ok(())
-    } else {
-        Err(ApiError::Forbidden(format!(
-            "a WebSocket from origin {origin} may not connect to this server"
-        )))
-    }
 }
 
 /// What the read loop asks the send task to do.
@@ -425,18 +402,5 @@ mod tests {
         assert_eq!((0..30).filter(|_| b.take()).count(), 20);
         tokio::time::advance(Duration::from_millis(500)).await;
         assert_eq!((0..30).filter(|_| b.take()).count(), 5);
-    }
-
-    #[test]
-    fn origin_must_be_the_host_when_given() {
-        let mut h = HeaderMap::new();
-        h.insert(header::HOST, "store.local:8080".parse().unwrap());
-        assert!(check_origin(&h).is_ok());
-        h.insert(header::ORIGIN, "http://store.local:8080".parse().unwrap());
-        assert!(check_origin(&h).is_ok());
-        h.insert(header::ORIGIN, "https://evil.example".parse().unwrap());
-        assert!(check_origin(&h).is_err());
-        h.insert(header::ORIGIN, "null".parse().unwrap());
-        assert!(check_origin(&h).is_err());
     }
 }

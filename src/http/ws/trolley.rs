@@ -24,7 +24,6 @@ use std::sync::{Arc, Mutex};
 use axum::Extension;
 use axum::extract::State;
 use axum::extract::ws::{WebSocketUpgrade, rejection::WebSocketUpgradeRejection};
-use axum::http::HeaderMap;
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use tokio::sync::broadcast::error::RecvError;
@@ -101,14 +100,13 @@ pub(crate) async fn upgrade(
     State(st): State<AppState>,
     Extension(conns): Extension<Connections>,
     access: TrolleyAccess<TrolleyDevices>,
-    headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     let fleet = st.live.fleet()?.clone();
     let n = u32::try_from(access.trolley)
         .map_err(|_| ApiError::not_found("trolley", access.trolley))?;
     let feed = fleet.feed(n).map_err(fleet_error)?;
-    let ws = super::accept(ws, &headers, &st.config.ws)?;
+    let ws = super::accept(ws, &st.config.ws)?;
     let tasks = st.tasks.clone();
     // Taken before the upgrade: a credential ended in between gives a cancelled guard.
     let revoked = st.auth_guard(&access.principal);
