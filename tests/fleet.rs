@@ -10,7 +10,7 @@ use tillway::domain::trip::TripPhase;
 use tillway::geometry::{Real, demo_store};
 use tillway::runtime::fleet::sim::{self, DirectCashier, DirectShop};
 use tillway::runtime::fleet::{
-    AlertKind, DriveMode, Fleet, FleetConfig, FleetEvent, MemoryStore, Pose, SimConfig,
+    AlertKind, DriveMode, Fleet, FleetConfig, FleetError, FleetEvent, MemoryStore, Pose, SimConfig,
     TrolleyEvent, TrolleyFeed,
 };
 use tokio::sync::broadcast::error::TryRecvError;
@@ -416,6 +416,21 @@ async fn a_stale_device_stops_its_trolley_and_raises_an_alert() {
     }
     assert!(resumed);
     assert!(!fleet.trolley(3).await.unwrap().stopped);
+    // A pose far outside the store (a lost or lying device) is refused, and changes nothing.
+    for (x, y) in [(1e30, 10.0), (8.0, -1e6), (-6.0, 10.0), (f32::NAN, 10.0)] {
+        let far = Pose { x, y, ..pose };
+        assert_eq!(
+            fleet.report_pose(3, far),
+            Err(FleetError::BadPosition),
+            "{x}, {y}"
+        );
+    }
+    tokio::time::sleep(tick(fleet) * 2).await;
+    let wp = feed.waypoints.borrow().unwrap();
+    assert!(
+        (wp.x - 8.0).abs() < 1.0 && (wp.y - 10.0).abs() < 1.0,
+        "{wp:?}"
+    );
     run.stop().await;
 }
 

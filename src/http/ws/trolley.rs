@@ -355,6 +355,66 @@ mod tests {
         }
     }
 
+    /// What the inbox does with a text frame before it touches the fleet: parse, and for
+    /// `obstacles` check. Either a clear refusal or values the fleet can take.
+    fn take(text: &str) -> Result<(), String> {
+        let msg: FromTrolley =
+            serde_json::from_str(text).map_err(|e| format!("unreadable message: {e}"))?;
+        if let FromTrolley::Obstacles { items } = msg {
+            for p in obstacles(&items)? {
+                assert!(
+                    [p.x, p.y, p.vx, p.vy, p.radius_m]
+                        .iter()
+                        .all(|v| v.is_finite()),
+                    "{text}"
+                );
+                assert!(
+                    p.radius_m > 0.0 && p.ttl_ms > 0 && p.ttl_ms <= MAX_TTL_MS,
+                    "{text}"
+                );
+            }
+        }
+        Ok(())
+    }
+
+    const VALID: [&str; 5] = [
+        r#"{"type":"pose","x":1.5,"y":2,"heading_rad":0.5,"speed_mps":0.3}"#,
+        r#"{"type":"obstacles","items":[{"x":1,"y":2,"vx":0.5,"vy":0,"radius_m":0.3,"ttl_ms":800}]}"#,
+        r#"{"type":"obstacles","items":[]}"#,
+        r#"{"type":"button","button":"checkout"}"#,
+        r#"{"type":"button","button":"help"}"#,
+    ];
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(512))]
+
+        /// Any text: a refusal with a reason, never a panic.
+        #[test]
+        fn any_text_is_taken_or_refused(text in ".{0,300}") {
+            if let Err(e) = take(&text) {
+                proptest::prop_assert!(!e.is_empty());
+            }
+        }
+
+        /// Valid messages with one byte range replaced by arbitrary text (numbers, nesting,
+        /// huge exponents, broken quoting): a refusal with a reason, never a panic.
+        #[test]
+        fn mutated_messages_are_taken_or_refused(
+            which in 0usize..VALID.len(),
+            at in 0usize..120,
+            len in 0usize..12,
+            with in r#"[-+0-9eE.\[\]{}",:a-z ]{0,16}|1e999|-1e39|NaN|null|true"#,
+        ) {
+            let base = VALID[which];
+            let at = at.min(base.len());
+            let end = (at + len).min(base.len());
+            let text = format!("{}{}{}", &base[..at], with, &base[end..]);
+            if let Err(e) = take(&text) {
+                proptest::prop_assert!(!e.is_empty());
+            }
+        }
+    }
+
     #[test]
     fn obstacles_are_bounded() {
         let one = |r: Real, ttl: Option<u64>| Seen {

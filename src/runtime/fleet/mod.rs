@@ -73,8 +73,8 @@ pub enum FleetError {
     /// Nobody is at the till.
     #[error("nobody is at till {0}")]
     NobodyAtTill(TillId),
-    /// A position that is not a finite point.
-    #[error("position is not a finite point")]
+    /// A position that is not a finite point (or, for a device's pose, is far outside the store).
+    #[error("position is not a finite point inside the store")]
     BadPosition,
     /// The fleet has shut down.
     #[error("the fleet has shut down")]
@@ -128,6 +128,9 @@ impl std::fmt::Debug for Fleet {
         f.debug_struct("Fleet").finish_non_exhaustive()
     }
 }
+
+/// How far outside the store's walls a device may say it is [m].
+pub const POSE_SLACK_M: Real = 5.0;
 
 fn finite(p: [Real; 2]) -> Result<Point2<Real>, FleetError> {
     if p.iter().all(|v| v.is_finite()) {
@@ -482,12 +485,18 @@ impl Fleet {
         })
     }
 
-    /// Trolley `n`'s device reports its pose.
+    /// Trolley `n`'s device reports its pose: finite, and inside the store's walls or at most
+    /// [`POSE_SLACK_M`] outside them (else [`FleetError::BadPosition`]; a device that far off
+    /// is lost, and the planner must never start from there).
     pub fn report_pose(&self, n: u32, pose: Pose) -> Result<(), FleetError> {
         let ok = [pose.x, pose.y, pose.heading_rad, pose.speed_mps]
             .iter()
             .all(|v| v.is_finite());
-        if !ok {
+        let map = self.map();
+        let (lo, hi) = (map.world.min(), map.world.max());
+        let inside = (lo.x - POSE_SLACK_M..=hi.x + POSE_SLACK_M).contains(&pose.x)
+            && (lo.y - POSE_SLACK_M..=hi.y + POSE_SLACK_M).contains(&pose.y);
+        if !ok || !inside {
             return Err(FleetError::BadPosition);
         }
         self.device(n, |d| d.pose = Some((pose, Instant::now())))
