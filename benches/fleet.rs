@@ -1,7 +1,8 @@
 //! 1,000 simulated trolleys at 10 Hz: share of ticks on time, CPU and memory.
 //!
 //! The demo store is 60 × 40 m; a thousand trolleys do not fit in it, so the bench runs a chain
-//! of stores in one process (`BENCH_STORES`, default 10, each its own `Fleet` on the demo map)
+//! of stores in one process (`BENCH_STORES`, default 11: a demo store has 99 start places, so ten
+//! hold only 990; each store is its own `Fleet` on the demo map)
 //! with `BENCH_TROLLEYS` trolleys in all (default 1,000). In every store each trolley has a
 //! simulated shopper who walks the aisles (a person in every planner's world), pushes it from
 //! shelf to shelf, checks out; a simulated cashier takes payment and customers collect their
@@ -75,7 +76,7 @@ fn starts(fleet: &Fleet, n: usize) -> Vec<[Real; 2]> {
 
 fn main() {
     let trolleys = env("BENCH_TROLLEYS", 1_000) as usize;
-    let stores = env("BENCH_STORES", 10).max(1) as usize;
+    let stores = env("BENCH_STORES", 11).max(1) as usize;
     let seconds = env("BENCH_SECONDS", 30);
     let warmup = env("BENCH_WARMUP_SECONDS", 5);
     let rt = tokio::runtime::Builder::new_multi_thread()
