@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use serde_json::json;
-use tokio::io::AsyncWriteExt;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
 use crate::helpers::{TestApp, on_both};
 use crate::sessions::login;
@@ -219,15 +219,30 @@ async fn a_caller_over_its_rate_gets_429(app: TestApp) {
 async fn past_the_in_flight_limit_the_answer_is_503_at_once(app: TestApp) {
     let db = app.stop().await;
     let app = TestApp::start_on(db, &[("TILLWAY_MAX_IN_FLIGHT", "1")]).await;
-    // One request in flight: its handler waits for a body that comes slowly.
-    let mut slow = tokio::net::TcpStream::connect(app.addr).await.unwrap();
+    // One request in flight: its handler waits for a body that comes slowly. It holds the one
+    // slot only once the server answered it nothing within a moment: on a busy machine another
+    // request (the pool's, a probe) may have held the slot as it arrived, and then it was the
+    // one shed; so try again with a fresh connection until it is held.
     let head = format!(
         "POST /api/v1/trolleys HTTP/1.1\r\nHost: {}\r\nAuthorization: Bearer {}\r\n\
          Content-Type: application/json\r\nContent-Length: 100\r\n\r\n{{\"num",
         app.addr,
         app.admin()
     );
-    slow.write_all(head.as_bytes()).await.unwrap();
+    let hold_deadline = tokio::time::Instant::now() + Duration::from_secs(20);
+    let slow = loop {
+        let mut slow = tokio::net::TcpStream::connect(app.addr).await.unwrap();
+        slow.write_all(head.as_bytes()).await.unwrap();
+        let mut buf = [0u8; 256];
+        match tokio::time::timeout(Duration::from_millis(300), slow.read(&mut buf)).await {
+            Err(_) => break slow,
+            Ok(answered) => assert!(
+                tokio::time::Instant::now() < hold_deadline,
+                "the slow request never held the slot: {answered:?} {}",
+                String::from_utf8_lossy(&buf)
+            ),
+        }
+    };
     let deadline = tokio::time::Instant::now() + Duration::from_secs(20);
     let shed = loop {
         let started = tokio::time::Instant::now();
