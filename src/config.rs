@@ -445,6 +445,28 @@ mod tests {
         assert!(c.is_sqlite());
     }
 
+    // --- The living demo (engineer "live").
+    #[test]
+    fn the_living_demo_runs_with_the_demo_only() {
+        let c = with(&[]).unwrap();
+        assert_eq!(c.sim.shoppers, 6);
+        assert!(c.sim.cashier);
+        assert_eq!(c.pose_save, Duration::from_millis(1_000));
+        let c = with(&[("TILLWAY_DEMO", "0")]).unwrap();
+        assert_eq!(c.sim.shoppers, 0);
+        assert!(!c.sim.cashier);
+        let c = with(&[("TILLWAY_SIM_SHOPPERS", "2"), ("TILLWAY_SIM_CASHIER", "0")]).unwrap();
+        assert_eq!((c.sim.shoppers, c.sim.cashier), (2, false));
+        assert_eq!(
+            with(&[("TILLWAY_POSE_SAVE_MS", "0")]).err().unwrap().key,
+            "TILLWAY_POSE_SAVE_MS"
+        );
+        assert_eq!(
+            with(&[("TILLWAY_SIM_SHOPPERS", "many")]).err().unwrap().key,
+            "TILLWAY_SIM_SHOPPERS"
+        );
+    }
+
     #[test]
     fn database_defaults_into_the_data_dir() {
         let c = with(&[("TILLWAY_DATA_DIR", "/var/lib/tillway")]).unwrap();
