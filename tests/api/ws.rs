@@ -752,7 +752,27 @@ impl Payer {
 /// Positions are sampled while the trolleys move asynchronously: this much slack [m].
 const EPS: f64 = 0.02;
 
-on_both!(thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid);
+// A stress run of 30 socket-driven trolleys: it jammed once (six trolleys stuck in a till's
+// queue for 300 s) in a clean-clone CI run while the whole suite shared the two cores, so it is
+// not in the default run; `.ci/run` runs it alone, after the suite, with `--ignored`.
+mod thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid {
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    #[ignore = "stress run; .ci/run runs it alone with --ignored"]
+    async fn sqlite() {
+        let app = crate::helpers::TestApp::spawn(crate::helpers::Engine::Sqlite).await;
+        super::thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(
+            app.expect("sqlite always runs"),
+        )
+        .await;
+    }
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    #[ignore = "stress run; .ci/run runs it alone with --ignored"]
+    async fn postgres() {
+        if let Some(app) = crate::helpers::TestApp::spawn(crate::helpers::Engine::Postgres).await {
+            super::thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app).await;
+        }
+    }
+}
 
 async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app: TestApp) {
     let app = restart_with(
