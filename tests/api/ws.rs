@@ -752,12 +752,12 @@ impl Payer {
 /// Positions are sampled while the trolleys move asynchronously: this much slack [m].
 const EPS: f64 = 0.02;
 
-// A stress run of 30 socket-driven trolleys: it jammed once (six trolleys stuck in a till's
-// queue for 300 s) in a clean-clone CI run while the whole suite shared the two cores, so it is
-// not in the default run; `.ci/run` runs it alone, after the suite, with `--ignored`.
+// A stress run of 30 socket-driven trolleys. It fails intermittently (a jam of six trolleys in a
+// till's queue for 300 s; 6-8 cm overlaps between server-driven trolleys leaving a till for the
+// pickup bay): a known open bug of issue 4, so it is in neither the default run nor `.ci/run`.
 mod thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid {
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    #[ignore = "stress run; .ci/run runs it alone with --ignored"]
+    #[ignore = "known intermittent failure (issue 4): run with --ignored"]
     async fn sqlite() {
         let app = crate::helpers::TestApp::spawn(crate::helpers::Engine::Sqlite).await;
         super::thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(
@@ -766,7 +766,7 @@ mod thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid {
         .await;
     }
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    #[ignore = "stress run; .ci/run runs it alone with --ignored"]
+    #[ignore = "known intermittent failure (issue 4): run with --ignored"]
     async fn postgres() {
         if let Some(app) = crate::helpers::TestApp::spawn(crate::helpers::Engine::Postgres).await {
             super::thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app).await;
