@@ -99,11 +99,7 @@ pub async fn current(db: &Db, trolley: i64) -> Result<Option<(BillRow, Vec<Strin
     else {
         return Ok(None);
     };
-    let events: Vec<(String,)> = sqlx::query_as(EVENTS)
-        .bind(row.id)
-        .fetch_all(db.pool())
-        .await?;
-    Ok(Some((row, events.into_iter().map(|(e,)| e).collect())))
+    with_events(db, row).await.map(Some)
 }
 
 /// Writes one batch — new bills, appended events, state changes — in ONE transaction.
@@ -180,6 +176,15 @@ const PAYMENT: &str = "select e.bill_id, b.trolley, e.event from bill_event e \
 const LATEST_STATES: &str = "select b.trolley, b.id, b.state from bill b \
      where b.id = (select max(c.id) from bill c where c.trolley = b.trolley)";
 
+/// `row` with its JSON events, in log order.
+async fn with_events(db: &Db, row: BillRow) -> Result<(BillRow, Vec<String>), sqlx::Error> {
+    let events: Vec<(String,)> = sqlx::query_as(EVENTS)
+        .bind(row.id)
+        .fetch_all(db.pool())
+        .await?;
+    Ok((row, events.into_iter().map(|(e,)| e).collect()))
+}
+
 /// A bill by id (paid or not) with its JSON events.
 pub async fn by_id(db: &Db, id: i64) -> Result<Option<(BillRow, Vec<String>)>, sqlx::Error> {
     let Some(row): Option<BillRow> = sqlx::query_as(BY_ID)
@@ -189,11 +194,7 @@ pub async fn by_id(db: &Db, id: i64) -> Result<Option<(BillRow, Vec<String>)>, s
     else {
         return Ok(None);
     };
-    let events: Vec<(String,)> = sqlx::query_as(EVENTS)
-        .bind(row.id)
-        .fetch_all(db.pool())
-        .await?;
-    Ok(Some((row, events.into_iter().map(|(e,)| e).collect())))
+    with_events(db, row).await.map(Some)
 }
 
 /// The `paid` log row of payment `payment_id`: (bill id, trolley, event JSON).
