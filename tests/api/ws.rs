@@ -927,7 +927,30 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
     }
     let mut tills = std::collections::BTreeSet::new();
     while let Some(r) = runs.join_next().await {
-        let (n, phases, till) = r.expect("a trolley run panicked");
+        let Ok((n, phases, till)) = r else {
+            // What the fleet looks like, to tell a jam from a slow machine.
+            let snap = fleet.snapshot().await.unwrap();
+            for t in &snap.trolleys {
+                let ahead: Vec<_> = t.path.iter().take(3).collect();
+                eprintln!(
+                    "trolley {:2} {:?} till {:?} pos {:?} slot {:?} at ({:.2}, {:.2}) device {} \
+                     stopped {} path ahead {ahead:?}",
+                    t.number,
+                    t.phase.phase,
+                    t.phase.till,
+                    t.phase.queue_position,
+                    t.phase.slot,
+                    t.pose.x,
+                    t.pose.y,
+                    t.device,
+                    t.stopped
+                );
+            }
+            for t in &snap.tills {
+                eprintln!("till {} serving {:?} queue {:?}", t.id, t.serving, t.queue);
+            }
+            panic!("a trolley run failed: {r:?}");
+        };
         assert!(in_trip_order(&phases), "trolley {n}: {phases:?}");
         for p in ["to_queue", "at_till", "paid"] {
             assert!(phases.iter().any(|s| s == p), "trolley {n}: {phases:?}");

@@ -18,7 +18,7 @@ use super::config::FleetConfig;
 use super::controller::Cmd;
 use super::events::{AlertKind, DriveMode, FleetEvent, Pose, TrolleyEvent, Waypoint};
 use super::stats::TickStats;
-use super::world::{Board, MapState, People};
+use super::world::{Board, MapState, Move, People};
 use crate::geometry::Real;
 use crate::planner::{FieldKind, MovingObstacle, Planner, Step, WaitReason, WorldView};
 
@@ -241,14 +241,25 @@ impl TrolleyTask {
                     }
                 }
                 let mut s = planner.step(&view, dt);
-                if let Step::Moved(to) = s
-                    && !guard(&view, here, to)
-                {
-                    // The step would touch a shelf, a person or a trolley: stay instead.
-                    planner.set_pose(here);
-                    s = Step::Waiting(WaitReason::Blocked);
+                if let Step::Moved(to) = s {
+                    let step = Move {
+                        from: here,
+                        to,
+                        vel: planner.velocity(),
+                        device: dev.connected,
+                    };
+                    // The step would touch a shelf, a person or a trolley: stay instead. The
+                    // trolleys are checked again, and the step taken, in one go on the board.
+                    if !guard(&view, here, to) || !self.board.try_move(self.idx, step, r) {
+                        planner.set_pose(here);
+                        s = Step::Waiting(WaitReason::Blocked);
+                    }
                 }
-                (Some(s), planner.velocity())
+                let vel = match s {
+                    Step::Moved(_) => planner.velocity(),
+                    _ => Vector2::zeros(),
+                };
+                (Some(s), vel)
             } else {
                 (None, Vector2::zeros())
             };
@@ -286,21 +297,20 @@ impl TrolleyTask {
             // It is also on the board at that reported pose (its trail) until it arrives: a
             // neighbour behind it planned against the waypoint alone and stepped into the
             // device itself (measured: 6 cm overlaps under load in the same test).
-            let (board_pos, board_vel, trail) = if !dev.connected {
-                (Point2::new(pose.x, pose.y), vel, None)
-            } else if !stopped && mode == DriveMode::Moving {
-                (target, vel, Some(Point2::new(pose.x, pose.y)))
-            } else {
-                let h = pose.heading_rad;
-                let v = if stopped { 0.0 } else { pose.speed_mps };
-                (
-                    Point2::new(pose.x, pose.y),
-                    Vector2::new(h.cos(), h.sin()) * v,
-                    None,
-                )
-            };
-            self.board
-                .set_with_trail(self.idx, board_pos, board_vel, trail);
+            // `Board::try_move` put a step taken there; here the trolleys that stand.
+            if mode != DriveMode::Moving {
+                let (board_pos, board_vel) = if !dev.connected {
+                    (Point2::new(pose.x, pose.y), vel)
+                } else {
+                    let h = pose.heading_rad;
+                    let v = if stopped { 0.0 } else { pose.speed_mps };
+                    (
+                        Point2::new(pose.x, pose.y),
+                        Vector2::new(h.cos(), h.sin()) * v,
+                    )
+                };
+                self.board.set(self.idx, board_pos, board_vel);
+            }
             let changed = mode != last_mode || matches!(mode, DriveMode::Moving);
             last_mode = mode;
             if changed {

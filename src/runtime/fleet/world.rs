@@ -16,7 +16,7 @@ use super::FleetError;
 use super::config::FleetConfig;
 use crate::domain::till_queue::TillId;
 use crate::geometry::Real;
-use crate::geometry::shape::Obstacle;
+use crate::geometry::shape::{Obstacle, segment_segment_distance};
 use crate::geometry::store_map::{FixtureKind, PlaceKind, StoreMap};
 use crate::planner::scenario::ObstacleKind;
 use crate::planner::{MovingObstacle, StaticWorld};
@@ -256,6 +256,21 @@ pub struct BoardEntry {
 
 /// A trail closer than this to the board position adds nothing [m].
 const TRAIL_MIN_M: Real = 0.005;
+/// Rounding a sweep may eat into contact distance without counting as touching [m].
+const TOUCH_SLACK_M: Real = 1e-4;
+
+/// One planner step of a trolley, for [`Board::try_move`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Move {
+    /// Where it is (a device-driven one: where its device last said) [m].
+    pub from: Point2<Real>,
+    /// Where the step takes it (its waypoint) [m].
+    pub to: Point2<Real>,
+    /// Its velocity after the step [m/s].
+    pub vel: Vector2<Real>,
+    /// Whether a device drives it (it stays on the board at `from` until its next step).
+    pub device: bool,
+}
 
 /// Latest pose of every trolley, shared by all tasks (one slot per trolley).
 #[derive(Debug, Default)]
@@ -292,6 +307,48 @@ impl Board {
             e.vel = vel;
             e.trail = trail;
         }
+    }
+
+    /// Moves a trolley's slot from `from` to `to` (its trail `from` when a device drives it) if
+    /// the sweep between them keeps `2 · radius` from every other trolley's footprint (the
+    /// segment from its trail to its position), or at least does not come closer to one it
+    /// already touches. Otherwise the slot is set standing at `from` and the answer is false.
+    ///
+    /// Check and write are one critical section: two tasks stepping at the same moment into
+    /// the same gap each planned against the other's old position, and only this makes the
+    /// second one see the first one's new one (measured before it: 6-8 cm overlaps between
+    /// server-driven trolleys under load in tests/api/ws.rs).
+    pub fn try_move(&self, idx: usize, step: Move, radius: Real) -> bool {
+        let mut v = self.entries.write().unwrap_or_else(|p| p.into_inner());
+        let contact = 2.0 * radius;
+        let reach = contact + (step.to - step.from).norm();
+        let ok = v.iter().enumerate().all(|(i, e)| {
+            if i == idx {
+                return true;
+            }
+            let tail = e.trail.unwrap_or(e.pos);
+            // Far from both ends of the other's footprint: no need for the exact sweep.
+            if (e.pos - step.from).norm() - reach > contact
+                && (tail - step.from).norm() - reach > contact
+            {
+                return true;
+            }
+            let swept = segment_segment_distance(step.from, step.to, tail, e.pos);
+            let now = segment_segment_distance(step.from, step.from, tail, e.pos);
+            swept >= contact.min(now) - TOUCH_SLACK_M
+        });
+        if let Some(e) = v.get_mut(idx) {
+            if ok {
+                e.pos = step.to;
+                e.vel = step.vel;
+                e.trail = step.device.then_some(step.from);
+            } else {
+                e.pos = step.from;
+                e.vel = Vector2::zeros();
+                e.trail = None;
+            }
+        }
+        ok
     }
 
     /// A copy of one entry.
@@ -508,6 +565,132 @@ mod tests {
         out.clear();
         board.neighbours(me, Point2::new(0.0, 0.0), 4.0, 0.25, 0.5, &mut out);
         assert_eq!(out.len(), 1);
+    }
+
+    fn entry(trolley: u32, x: Real, y: Real) -> BoardEntry {
+        BoardEntry {
+            trolley,
+            pos: Point2::new(x, y),
+            vel: Vector2::zeros(),
+            trail: None,
+        }
+    }
+
+    fn step(from: Point2<Real>, to: Point2<Real>, device: bool) -> Move {
+        Move {
+            from,
+            to,
+            vel: to - from,
+            device,
+        }
+    }
+
+    #[test]
+    fn of_two_trolleys_stepping_into_one_gap_only_the_first_moves() {
+        let board = Board::default();
+        let a = board.insert(entry(1, 0.0, 0.0));
+        let b = board.insert(entry(2, 1.0, 0.0));
+        // Both planned against the other's old position: each step alone is fine.
+        let (to_a, to_b) = (Point2::new(0.2, 0.0), Point2::new(0.65, 0.0));
+        assert!(board.try_move(a, step(Point2::new(0.0, 0.0), to_a, false), 0.25));
+        assert!(!board.try_move(b, step(Point2::new(1.0, 0.0), to_b, false), 0.25));
+        assert_eq!(board.get(a).unwrap().pos, to_a);
+        let e = board.get(b).unwrap();
+        assert_eq!((e.pos, e.vel), (Point2::new(1.0, 0.0), Vector2::zeros()));
+        // Moving away, or alongside at contact distance, is allowed.
+        assert!(board.try_move(
+            b,
+            step(Point2::new(1.0, 0.0), Point2::new(1.2, 0.0), false),
+            0.25
+        ));
+    }
+
+    #[test]
+    fn a_device_driven_trolley_blocks_the_whole_way_to_its_waypoint() {
+        let board = Board::default();
+        let dev = board.insert(entry(1, 0.0, 0.0));
+        let other = board.insert(entry(2, 1.0, 1.0));
+        assert!(board.try_move(
+            dev,
+            step(Point2::new(0.0, 0.0), Point2::new(2.0, 0.0), true),
+            0.25
+        ));
+        let e = board.get(dev).unwrap();
+        assert_eq!(e.trail, Some(Point2::new(0.0, 0.0)));
+        // (1, 0.45) is 1 m from both ends but 0.45 m from the segment between them.
+        assert!(!board.try_move(
+            other,
+            step(Point2::new(1.0, 1.0), Point2::new(1.0, 0.45), false),
+            0.25
+        ));
+        assert!(board.try_move(
+            other,
+            step(Point2::new(1.0, 1.0), Point2::new(1.0, 0.55), false),
+            0.25
+        ));
+        // The sweep counts, not only where the step ends: no jumping through.
+        let c = board.insert(entry(3, 3.0, -1.0));
+        let across = step(Point2::new(3.0, -1.0), Point2::new(3.0, 1.0), false);
+        assert!(board.try_move(c, across, 0.25), "3 m from the other two");
+        let d = board.insert(entry(4, 1.8, -0.6));
+        let across = step(Point2::new(1.8, -0.6), Point2::new(1.8, 0.6), false);
+        assert!(!board.try_move(d, across, 0.25), "through the device's way");
+    }
+
+    #[test]
+    fn trolleys_that_touch_may_part_but_not_come_closer() {
+        let board = Board::default();
+        let a = board.insert(entry(1, 0.0, 0.0));
+        let _b = board.insert(entry(2, 0.4, 0.0));
+        assert!(!board.try_move(
+            a,
+            step(Point2::new(0.0, 0.0), Point2::new(0.05, 0.0), false),
+            0.25
+        ));
+        assert!(board.try_move(
+            a,
+            step(Point2::new(0.0, 0.0), Point2::new(0.0, 0.05), false),
+            0.25
+        ));
+        assert!(board.try_move(
+            a,
+            step(Point2::new(0.0, 0.05), Point2::new(-0.1, 0.05), false),
+            0.25
+        ));
+    }
+
+    proptest::proptest! {
+        /// Whatever steps are tried, in whatever order, trolleys that start apart never overlap
+        /// (each step is checked against where the others are at that moment).
+        #[test]
+        fn no_sequence_of_steps_makes_two_trolleys_overlap(
+            starts in proptest::collection::vec((0u8..8, 0u8..8), 2..10),
+            steps in proptest::collection::vec((0usize..10, -0.3f32..0.3, -0.3f32..0.3, proptest::bool::ANY, proptest::bool::ANY), 1..200),
+        ) {
+            let r = 0.25;
+            let board = Board::default();
+            let mut seen = std::collections::BTreeSet::new();
+            let mut idx = Vec::new();
+            for (k, (i, j)) in starts.iter().enumerate() {
+                if seen.insert((*i, *j)) {
+                    idx.push(board.insert(entry(k as u32, Real::from(*i) * 0.6, Real::from(*j) * 0.6)));
+                }
+            }
+            for (who, dx, dy, device, lag) in steps {
+                let i = idx[who % idx.len()];
+                let e = board.get(i).unwrap();
+                // A device-driven trolley's device is at its trail or has reached its waypoint.
+                let from = if lag { e.trail.unwrap_or(e.pos) } else { e.pos };
+                let _ = board.try_move(i, step(from, e.pos + Vector2::new(dx, dy), device), r);
+                let all = board.all();
+                for (m, p) in all.iter().enumerate() {
+                    for q in &all[m + 1..] {
+                        let d = segment_segment_distance(p.trail.unwrap_or(p.pos), p.pos, q.trail.unwrap_or(q.pos), q.pos);
+                        proptest::prop_assert!(d >= 2.0 * r - 1e-3, "{p:?} {q:?}: {d}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
