@@ -496,3 +496,63 @@ async fn restore_puts_queued_trolleys_back_in_their_queue() {
     until(fleet, 30_000, |s| (1..=5).all(|n| phase_of(s, n).is_none())).await;
     run.stop().await;
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_trolley_restored_short_of_its_till_whose_bill_was_paid_leaves_for_pickup() {
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    let starts = aisle_starts(fleet, 4);
+    for (k, p) in starts.iter().take(3).enumerate() {
+        fleet.add_trolley(k as u32 + 1, Some(*p)).await.unwrap();
+    }
+    fleet.close_till(2).await.unwrap();
+    fleet.close_till(3).await.unwrap();
+    for n in 1..=3 {
+        fleet.checkout(n, 4).await.unwrap();
+    }
+    until(fleet, 6_000, |s| {
+        phase_of(s, 1) == Some(TripPhase::AtTill) && phase_of(s, 2) == Some(TripPhase::Queued)
+    })
+    .await;
+    let store = run.store.clone();
+    run.stop().await;
+
+    // The crash lost trolley 1's arrival at the till: its latest record is `to_till`, while the
+    // bill (written first, in the database) was paid at the till.
+    let (mut records, queues) = store.load();
+    for r in records.iter_mut().filter(|r| r.trolley == 1) {
+        let t = r.trip.as_mut().unwrap();
+        assert_eq!(t.phase, TripPhase::AtTill);
+        t.phase = TripPhase::ToTill;
+        // Far from the till (its pose record is older too): it stays `to_till` for a while.
+        r.pose.x = starts[3][0];
+        r.pose.y = starts[3][1];
+    }
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    for r in &records {
+        fleet
+            .add_trolley(r.trolley, Some([r.pose.x, r.pose.y]))
+            .await
+            .unwrap();
+    }
+    fleet.restore(records, queues).await.unwrap();
+    let s = fleet.snapshot().await.unwrap();
+    assert_eq!(phase_of(&s, 1), Some(TripPhase::ToTill));
+    assert_eq!(phase_of(&s, 2), Some(TripPhase::Queued));
+    fleet.settled(1).await.unwrap();
+    // Trolley 2 queued with a paid bill (two records lost) leaves the queue for pickup too.
+    fleet.settled(2).await.unwrap();
+    let s = fleet.snapshot().await.unwrap();
+    assert_eq!(phase_of(&s, 1), Some(TripPhase::ToPickup));
+    assert_eq!(phase_of(&s, 2), Some(TripPhase::ToPickup));
+    let till = &s.tills[0];
+    assert_eq!((till.serving, till.queue.clone()), (None, vec![3]), "{s:?}");
+    // Settling again changes nothing; a trolley without a trip cannot be settled.
+    fleet.settled(1).await.unwrap();
+    fleet.add_trolley(9, None).await.unwrap();
+    assert!(fleet.settled(9).await.is_err());
+    // The till is free again: trolley 3 is served.
+    until(fleet, 6_000, |s| phase_of(s, 3) == Some(TripPhase::AtTill)).await;
+    run.stop().await;
+}

@@ -14,7 +14,8 @@
 //! after adding the trolleys, the saved records and queues go to [`Fleet::restore`], then the
 //! trips are reconciled with the bills, which are written first and may be ahead after a crash
 //! between the two writes: a submitted (or at-till) bill whose trolley has no trip is queued
-//! again; a trolley restored at its till whose latest bill is paid leaves for the pickup bay.
+//! again; a trolley restored at its till, or still on its way there, whose latest bill is paid
+//! leaves for the pickup bay (a payment is taken only at the till: it had arrived).
 //!
 //! Poses: a record carries the pose at its phase or queue change, which can be a whole aisle
 //! ago. A pose saver writes every moved trolley's pose each `TILLWAY_POSE_SAVE_MS` (default
@@ -262,16 +263,28 @@ async fn reconcile(fleet: &Fleet, db: &Db, bills: &Bills) -> anyhow::Result<()> 
                     }
                 }
             }
-            "paid" if v.phase.phase == Some(TripPhase::AtTill) => match fleet.paid(n).await {
-                Ok(()) => tracing::info!(
-                    trolley.id = n,
-                    bill.id = bill,
-                    "a paid trolley left its till after the restart"
-                ),
-                Err(e) => {
-                    tracing::warn!(trolley.id = n, error = %e, "a paid trolley could not leave its till")
+            "paid"
+                if matches!(
+                    v.phase.phase,
+                    Some(
+                        TripPhase::ToQueue
+                            | TripPhase::Queued
+                            | TripPhase::ToTill
+                            | TripPhase::AtTill
+                    )
+                ) =>
+            {
+                match fleet.settled(n).await {
+                    Ok(()) => tracing::info!(
+                        trolley.id = n,
+                        bill.id = bill,
+                        "a paid trolley left its till after the restart"
+                    ),
+                    Err(e) => {
+                        tracing::warn!(trolley.id = n, error = %e, "a paid trolley could not leave its till")
+                    }
                 }
-            },
+            }
             _ => {}
         }
     }

@@ -81,6 +81,9 @@ pub enum Cmd {
     Checkout(u32, u32, Reply<Assignment>),
     /// The bill of the trolley at a till is paid.
     Paid(u32, Reply<()>),
+    /// A restart found the trolley's bill paid while its restored trip is still on the way
+    /// to its till or at it (the records after the payment were lost): leave for pickup.
+    Settled(u32, Reply<()>),
     /// The customer took the trolley at the pickup bay.
     Taken(u32, Reply<()>),
     /// A cashier reopened the bill: back to shopping, out of the queue.
@@ -227,6 +230,9 @@ impl Controller {
             }
             Cmd::Paid(n, r) => {
                 let _ = r.send(self.paid(n));
+            }
+            Cmd::Settled(n, r) => {
+                let _ = r.send(self.settled(n));
             }
             Cmd::Taken(n, r) => {
                 let _ = r.send(self.taken(n));
@@ -385,6 +391,27 @@ impl Controller {
         );
         self.set_target(n, Target::Pickup(spot));
         Ok(())
+    }
+
+    fn settled(&mut self, n: u32) -> Result<(), FleetError> {
+        let trip = self.unit(n)?.trip;
+        match trip.map(|t| (t.phase, t.till)) {
+            Some((TripPhase::AtTill, _)) => self.paid(n),
+            Some((TripPhase::ToQueue | TripPhase::Queued | TripPhase::ToTill, Some(till))) => {
+                // A payment is taken only at the till: the trolley had arrived there.
+                self.queues.remove(n);
+                let u = self.unit(n)?;
+                u.trip = Some(Trip {
+                    trolley: n,
+                    phase: TripPhase::AtTill,
+                    till: Some(till),
+                    slot: None,
+                });
+                self.paid(n)
+            }
+            Some((TripPhase::Paid | TripPhase::ToPickup | TripPhase::ReadyForPickup, _)) => Ok(()),
+            p => Err(phase_err(p.map(|(p, _)| p), "leave a paid till")),
+        }
     }
 
     fn taken(&mut self, n: u32) -> Result<(), FleetError> {

@@ -420,6 +420,12 @@ impl Fleet {
         self.ask(|r| Cmd::Paid(n, r)).await
     }
 
+    /// A restart found trolley `n`'s bill paid: it leaves its till for the pickup bay, also if
+    /// its restored trip is still on its way there (a crash lost the records after the payment).
+    pub async fn settled(&self, n: u32) -> Result<(), FleetError> {
+        self.ask(|r| Cmd::Settled(n, r)).await
+    }
+
     /// The customer took trolley `n` at the pickup bay: `released`.
     pub async fn taken(&self, n: u32) -> Result<(), FleetError> {
         self.ask(|r| Cmd::Taken(n, r)).await
