@@ -265,30 +265,41 @@ pub fn demo_store() -> StoreMap {
         }
     }
     // Three tills at the east wall, lanes 3.75 m wide, centred on y = 10, 20, 30. The middle lane
-    // is the report's (walls y 18.75–18.9 from x 47 to 55 and y 22.5–22.75 from x 47 to 58.5).
+    // is the report's (walls y 18.75–18.9 from x 47 to 55 and y 22.5–22.75 from x 47 to 58.5)
+    // with its six slots. The other two face gondolas (x 45–46): their lanes start 2.5 m from
+    // them (x 48.5, five slots), so trolleys entering and leaving pass each other there; a 1 m
+    // corridor in front of a lane mouth jams head-on. Past each counter a bagging shelf closes
+    // the lane's east end up to the wall: a paid trolley leaves by the lane's open south side,
+    // not through the 0.7 m gap beside the counter and across the next till.
     let mut tills = Vec::new();
     for (k, yc) in [10.0, 20.0, 30.0].into_iter().enumerate() {
         let id = k + 1;
+        let (mouth, slots) = if id == 2 { (47.0, 6) } else { (48.5, 5) };
         fixtures.push(Fixture {
             id: format!("lane-{id}-south"),
             kind: FixtureKind::Wall,
-            shape: rect(47.0, yc - 1.25, 55.0, yc - 1.1),
+            shape: rect(mouth, yc - 1.25, 55.0, yc - 1.1),
         });
         fixtures.push(Fixture {
             id: format!("lane-{id}-north"),
             kind: FixtureKind::Wall,
-            shape: rect(47.0, yc + 2.5, 58.5, yc + 2.75),
+            shape: rect(mouth, yc + 2.5, 58.5, yc + 2.75),
         });
         fixtures.push(Fixture {
             id: format!("counter-{id}"),
             kind: FixtureKind::Counter,
             shape: rect(59.2, yc - 0.6, 59.8, yc + 2.2),
         });
+        fixtures.push(Fixture {
+            id: format!("bagging-{id}"),
+            kind: FixtureKind::Counter,
+            shape: rect(58.5, yc + 2.2, 60.0, yc + 2.75),
+        });
         tills.push(Till {
             id: format!("till-{id}"),
             name: format!("Till {id}"),
             stop: [58.5, yc],
-            queue_slots: (0..6).map(|s| [55.5 - 1.5 * s as Real, yc]).collect(),
+            queue_slots: (0..slots).map(|s| [55.5 - 1.5 * s as Real, yc]).collect(),
             clear_radius_m: 2.0,
         });
     }

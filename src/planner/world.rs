@@ -350,10 +350,22 @@ mod tests {
         let cfg = PlannerConfig::default();
         let map = demo_store();
         let w = StaticWorld::from_map(&map, &cfg).unwrap();
-        // Lane walls are far apart (3.75 m): each is its own group; gondolas too.
+        // Lane walls are far apart (3.75 m): each is its own group, gondolas too; a lane's
+        // north wall, its counter and the bagging shelf between them close the lane's east end
+        // together, as one wall.
+        let group = |id: &str| {
+            let i = map.fixtures.iter().position(|f| f.id == id).unwrap();
+            w.group_of(i)
+        };
+        for t in 1..=3 {
+            let g = group(&format!("lane-{t}-north"));
+            assert_eq!(group(&format!("counter-{t}")), g);
+            assert_eq!(group(&format!("bagging-{t}")), g);
+            assert_ne!(group(&format!("lane-{t}-south")), g);
+        }
         let groups: std::collections::BTreeSet<u32> =
             (0..w.obstacles().len()).map(|i| w.group_of(i)).collect();
-        assert_eq!(groups.len(), w.obstacles().len());
+        assert_eq!(groups.len(), w.obstacles().len() - 2 * 3);
         let bay = Point2::new(2.5, 2.5);
         for t in &map.tills {
             let stop = Point2::new(t.stop[0], t.stop[1]);
