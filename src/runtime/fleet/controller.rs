@@ -533,6 +533,7 @@ impl Controller {
             seq,
             target,
             place_at,
+            lanes: matches!(t, Target::Slot(..) | Target::Waiting(..) | Target::Stop(_)),
         });
     }
 

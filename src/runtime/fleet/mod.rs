@@ -227,6 +227,7 @@ impl Fleet {
             seq: 0,
             target: None,
             place_at: None,
+            lanes: false,
         });
         let (device_tx, device_rx) = watch::channel(Device {
             connected: false,

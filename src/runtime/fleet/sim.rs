@@ -328,10 +328,12 @@ async fn walk(
     to: Point2<Real>,
 ) -> Point2<Real> {
     let map = fleet.map();
+    // Shoppers keep out of the queue lanes, as trolleys passing by do.
     let route = map
-        .world
+        .through
         .route()
-        .route(&map.world, from, to)
+        .route(&map.through, from, to)
+        .or_else(|| map.world.route().route(&map.world, from, to))
         .unwrap_or_default();
     let fc = fleet.config().clone();
     let dt = fc.dt_s();

@@ -36,6 +36,9 @@ pub struct Goal {
     pub target: Option<(Point2<Real>, Real)>,
     /// Put the trolley here first (restore) [m].
     pub place_at: Option<Point2<Real>>,
+    /// Whether the way may lead through queue lanes (to a slot, a waiting spot or a till);
+    /// otherwise it keeps out of them where it can (`MapState::through`).
+    pub lanes: bool,
 }
 
 /// What the trolley's device last said.
@@ -120,7 +123,11 @@ impl TrolleyTask {
             seq: 0,
             target: None,
             place_at: None,
+            lanes: false,
         };
+        // Whether this goal's way keeps out of the lanes (a trolley inside one may have to go
+        // through it: then it plans on the open floor).
+        let mut gated = false;
         let mut goal_ok = true;
         let mut reported = 0u64;
         let mut retry = 0u32;
@@ -193,7 +200,8 @@ impl TrolleyTask {
             }
             if replan || (!goal_ok && retry == 0) {
                 let was_ok = goal_ok || replan;
-                goal_ok = self.apply_goal(&mut planner, &map, &goal);
+                let way = self.apply_goal(&mut planner, &map, &goal);
+                (goal_ok, gated) = (way.is_some(), way == Some(true));
                 if !goal_ok && was_ok {
                     // Once per order, not once per retry.
                     let _ = self.events.send(FleetEvent::Alert {
@@ -222,7 +230,7 @@ impl TrolleyTask {
                     &mut moving,
                 );
                 let view = WorldView {
-                    statics: &map.world,
+                    statics: if gated { &map.through } else { &map.world },
                     moving: &moving,
                 };
                 // No progress for a while (an oscillation, a jam): plan the route afresh.
@@ -236,7 +244,8 @@ impl TrolleyTask {
                         if stuck_s > STUCK_REPLAN_S {
                             stuck_s = 0.0;
                             best_m = d;
-                            goal_ok = self.apply_goal(&mut planner, &map, &goal);
+                            let way = self.apply_goal(&mut planner, &map, &goal);
+                            (goal_ok, gated) = (way.is_some(), way == Some(true));
                         }
                     }
                 }
@@ -354,13 +363,21 @@ impl TrolleyTask {
         }
     }
 
-    /// Sets the planner's goal on `map`; publishes the new path; false when unreachable.
-    fn apply_goal(&self, planner: &mut Planner, map: &MapState, goal: &Goal) -> bool {
+    /// Sets the planner's goal on `map`; publishes the new path. `None` when unreachable, else
+    /// whether the way keeps out of the queue lanes (on `map.through`): a goal that may not
+    /// lead through them does unless it has to (the trolley is inside a lane's gate, say).
+    fn apply_goal(&self, planner: &mut Planner, map: &MapState, goal: &Goal) -> Option<bool> {
         let Some((to, tol)) = goal.target else {
             self.live.send_modify(|l| l.path = Arc::from(Vec::new()));
-            return true;
+            return Some(false);
         };
-        match planner.set_goal(&map.world, to, tol) {
+        let gated = !goal.lanes && planner.set_goal(&map.through, to, tol).is_ok();
+        let set = if gated {
+            Ok(())
+        } else {
+            planner.set_goal(&map.world, to, tol)
+        };
+        match set {
             Ok(()) => {
                 let points: Vec<[Real; 2]> = planner.route().iter().map(|p| [p.x, p.y]).collect();
                 self.live
@@ -369,11 +386,11 @@ impl TrolleyTask {
                     trolley: self.number,
                     points,
                 });
-                true
+                Some(gated)
             }
             Err(e) => {
                 tracing::debug!(trolley.id = self.number, error = %e, "no route to the goal");
-                false
+                None
             }
         }
     }

@@ -16,7 +16,7 @@ use super::FleetError;
 use super::config::FleetConfig;
 use crate::domain::till_queue::TillId;
 use crate::geometry::Real;
-use crate::geometry::shape::{Obstacle, segment_segment_distance};
+use crate::geometry::shape::{Obstacle, PolygonShape, segment_segment_distance};
 use crate::geometry::store_map::{FixtureKind, PlaceKind, StoreMap};
 use crate::planner::scenario::ObstacleKind;
 use crate::planner::{MovingObstacle, StaticWorld};
@@ -54,6 +54,11 @@ pub struct MapState {
     pub map: StoreMap,
     /// The planner's prepared floor.
     pub world: StaticWorld,
+    /// The same floor with every till's queue lane gated shut just past its last slot: where
+    /// trolleys plan that are not in a queue (leaving a till, shopping, parking) and shoppers
+    /// walk, so no route runs through a lane, against its queue. A trolley leaving its till
+    /// takes the lane's other open side.
+    pub through: StaticWorld,
     /// Tills by id - 1.
     pub tills: Vec<TillGeom>,
     /// Where paid trolleys wait for their customer.
@@ -75,7 +80,19 @@ impl MapState {
         let world = StaticWorld::new(
             prepared.min,
             prepared.max,
-            prepared.obstacles,
+            prepared.obstacles.clone(),
+            map.trolley_radius_m,
+            &cfg.planner,
+        );
+        let mut gated = prepared.obstacles;
+        gated.extend(map.tills.iter().filter_map(|t| {
+            let slots: Vec<Point2<Real>> = t.queue_slots.iter().map(|s| pt(*s)).collect();
+            lane_gate(&world, pt(t.stop), &slots)
+        }));
+        let through = StaticWorld::new(
+            prepared.min,
+            prepared.max,
+            gated,
             map.trolley_radius_m,
             &cfg.planner,
         );
@@ -143,16 +160,7 @@ impl MapState {
             let slots: Vec<Point2<Real>> = t.queue_slots.iter().map(|s| pt(*s)).collect();
             // The lane entry, extended one slot further out.
             let last = slots[slots.len() - 1];
-            let dir = if slots.len() > 1 {
-                (last - slots[slots.len() - 2])
-                    .try_normalize(1e-6)
-                    .unwrap_or_else(|| (last - pt(t.stop)).normalize())
-            } else {
-                (last - pt(t.stop))
-                    .try_normalize(1e-6)
-                    .unwrap_or(Vector2::x())
-            };
-            let entry = last + dir * (spacing + 0.5);
+            let entry = last + lane_out(pt(t.stop), &slots) * (spacing + 0.5);
             let waiting = spots(entry, SPOTS_PER_PLACE / 2, &mut taken);
             tills.push(TillGeom {
                 id: i as TillId + 1,
@@ -191,6 +199,7 @@ impl MapState {
             version,
             map,
             world,
+            through,
             tills,
             pickup,
             bay,
@@ -202,6 +211,50 @@ impl MapState {
     pub fn till(&self, id: TillId) -> Option<&TillGeom> {
         (id as usize).checked_sub(1).and_then(|i| self.tills.get(i))
     }
+}
+
+/// How far past the centre of a lane's last slot its gate lies, beyond the trolley's radius [m].
+const GATE_OFFSET_M: Real = 0.3;
+/// Half the widest gate: a lane without side walls is gated this far each side [m].
+const GATE_HALF_M: Real = 3.0;
+
+/// The outward direction of a queue lane at its last slot (away from the till).
+fn lane_out(stop: Point2<Real>, slots: &[Point2<Real>]) -> Vector2<Real> {
+    let last = slots[slots.len() - 1];
+    let from = if slots.len() > 1 {
+        slots[slots.len() - 2]
+    } else {
+        stop
+    };
+    (last - from)
+        .try_normalize(1e-6)
+        .or_else(|| (last - stop).try_normalize(1e-6))
+        .unwrap_or(Vector2::x())
+}
+
+/// A thin gate across a queue lane just past its last slot, reaching across to the lane's walls
+/// (or `GATE_HALF_M` each side where there are none); `None` for a lane without slots.
+fn lane_gate(world: &StaticWorld, stop: Point2<Real>, slots: &[Point2<Real>]) -> Option<Obstacle> {
+    let last = *slots.last()?;
+    let out = lane_out(stop, slots);
+    let across = Vector2::new(-out.y, out.x);
+    let c = last + out * (world.radius_m() + GATE_OFFSET_M);
+    let reach = |side: Real| {
+        let step = 0.05;
+        let mut t: Real = 0.0;
+        while t < GATE_HALF_M {
+            // The surface distance at `p`: the wall is reached.
+            if world.clearance_exact(c + across * side * t) + world.radius_m() <= step {
+                return t + step;
+            }
+            t += step;
+        }
+        GATE_HALF_M
+    };
+    let (a, b) = (c + across * reach(1.0), c - across * reach(-1.0));
+    let h = out * 0.05;
+    let corners = [a - h, b - h, b + h, a + h].map(|p| [p.x, p.y]);
+    PolygonShape::new(&corners).ok().map(Obstacle::Polygon)
 }
 
 /// Up to `n` free spots on a grid of `spacing` around `center`, nearest first, at least
@@ -521,6 +574,7 @@ fn person_now(p: &Person, now: Instant, sim_speed: f64) -> (Point2<Real>, Vector
 mod tests {
     use super::*;
     use crate::geometry::demo_store;
+    use crate::planner::PlannerConfig;
 
     #[test]
     fn a_device_on_its_way_is_avoided_at_its_waypoint_and_standing_at_its_trail() {
@@ -693,6 +747,87 @@ mod tests {
         }
     }
 
+    /// Whether the polyline `from → route` passes within `d` of `p`.
+    fn passes(from: Point2<Real>, route: &[Point2<Real>], p: Point2<Real>, d: Real) -> bool {
+        let mut here = from;
+        route.iter().any(|&q| {
+            let near = segment_segment_distance(here, q, p, p) < d;
+            here = q;
+            near
+        })
+    }
+
+    #[test]
+    fn a_trolley_leaving_a_till_keeps_out_of_every_queue_lane() {
+        let m = MapState::prepare(demo_store(), 1, &FleetConfig::default()).unwrap();
+        let w = &m.through;
+        for t in &m.tills {
+            for to in m.pickup.iter().take(5).chain(m.bay.iter().take(5)) {
+                let route = w.route().route(w, t.stop, *to).expect("a way out");
+                // Not back through its own queue, nor through anybody else's.
+                for (k, g) in m.tills.iter().enumerate() {
+                    for s in &g.slots[usize::from(g.id == t.id)..] {
+                        assert!(
+                            !passes(t.stop, &route, *s, 0.6),
+                            "till {} → {to:?} passes slot {s:?} of till {}: {route:?}",
+                            t.id,
+                            k + 1
+                        );
+                    }
+                }
+            }
+        }
+        // On the open floor the shortest way from till 1 to the pickup bay runs back through
+        // its own lane: the gate is what keeps leaving trolleys out of the queue.
+        let t = &m.tills[0];
+        let open = m
+            .world
+            .route()
+            .route(&m.world, t.stop, m.pickup[0])
+            .unwrap();
+        let b = lane_gate(&m.world, t.stop, &t.slots).unwrap().aabb();
+        let x = (b.mins.x + b.maxs.x) / 2.0;
+        let (lo, hi) = (Point2::new(x, b.mins.y), Point2::new(x, b.maxs.y));
+        let mut here = t.stop;
+        let crosses = open.iter().any(|&q| {
+            let c = crate::geometry::shape::segments_touch(here, q, lo, hi);
+            here = q;
+            c
+        });
+        assert!(crosses, "{open:?} misses the gate {lo:?}–{hi:?}");
+        // Slots, waiting spots and stops stay reachable on the open floor, and a gate never
+        // shuts a slot in.
+        for g in &m.tills {
+            for s in &g.slots {
+                assert!(m.through.clearance_exact(*s) > 0.0, "{s:?}");
+                assert!(m.world.route().route(&m.world, m.bay[0], *s).is_some());
+            }
+        }
+    }
+
+    #[test]
+    fn a_lane_without_walls_gets_a_gate_of_bounded_width() {
+        let cfg = PlannerConfig::default();
+        let w = StaticWorld::new(
+            Point2::new(0.0, 0.0),
+            Point2::new(20.0, 20.0),
+            Vec::new(),
+            0.25,
+            &cfg,
+        );
+        let slots = [Point2::new(10.0, 10.0), Point2::new(8.5, 10.0)];
+        let gate = lane_gate(&w, Point2::new(12.0, 10.0), &slots).unwrap();
+        let b = gate.aabb();
+        // Just past the last slot, across the lane (x), 2·GATE_HALF_M wide (y).
+        let x = 8.5 - 0.25 - GATE_OFFSET_M;
+        assert!((b.mins.x - (x - 0.05)).abs() < 1e-3 && (b.maxs.x - (x + 0.05)).abs() < 1e-3);
+        assert!(
+            (b.maxs.y - b.mins.y - 2.0 * GATE_HALF_M).abs() < 1e-3,
+            "{b:?}"
+        );
+        assert!(lane_gate(&w, Point2::new(12.0, 10.0), &[]).is_none());
+    }
+
     #[test]
     fn demo_store_spots_are_free_apart_and_clear_of_the_tills() {
         let cfg = FleetConfig::default();
@@ -708,7 +843,8 @@ mod tests {
         assert!(m.aisles.len() >= 40);
         let mut all: Vec<Point2<Real>> = m.pickup.iter().chain(&m.bay).copied().collect();
         for t in &m.tills {
-            assert_eq!(t.slots.len(), 6);
+            // The report's lane has six slots; the two facing gondolas five.
+            assert_eq!(t.slots.len(), if t.id == 2 { 6 } else { 5 });
             assert!(!t.waiting.is_empty(), "till {} has nowhere to wait", t.id);
             all.extend(&t.waiting);
         }
