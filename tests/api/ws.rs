@@ -10,6 +10,7 @@ use std::time::Duration;
 use futures::{SinkExt as _, StreamExt as _};
 use serde_json::{Value, json};
 use tillway::domain::demo;
+use tillway::domain::trip::TripPhase;
 use tillway::runtime::fleet::Fleet;
 use tokio::net::TcpStream;
 use tokio::time::{Instant, timeout};
@@ -752,27 +753,7 @@ impl Payer {
 /// Positions are sampled while the trolleys move asynchronously: this much slack [m].
 const EPS: f64 = 0.02;
 
-// A stress run of 30 socket-driven trolleys. It fails intermittently (a jam of six trolleys in a
-// till's queue for 300 s; 6-8 cm overlaps between server-driven trolleys leaving a till for the
-// pickup bay): a known open bug of issue 4, so it is in neither the default run nor `.ci/run`.
-mod thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid {
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    #[ignore = "known intermittent failure (issue 4): run with --ignored"]
-    async fn sqlite() {
-        let app = crate::helpers::TestApp::spawn(crate::helpers::Engine::Sqlite).await;
-        super::thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(
-            app.expect("sqlite always runs"),
-        )
-        .await;
-    }
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    #[ignore = "known intermittent failure (issue 4): run with --ignored"]
-    async fn postgres() {
-        if let Some(app) = crate::helpers::TestApp::spawn(crate::helpers::Engine::Postgres).await {
-            super::thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app).await;
-        }
-    }
-}
+on_both!(thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid);
 
 async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app: TestApp) {
     let app = restart_with(
@@ -928,27 +909,7 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
     let mut tills = std::collections::BTreeSet::new();
     while let Some(r) = runs.join_next().await {
         let Ok((n, phases, till)) = r else {
-            // What the fleet looks like, to tell a jam from a slow machine.
-            let snap = fleet.snapshot().await.unwrap();
-            for t in &snap.trolleys {
-                let ahead: Vec<_> = t.path.iter().take(3).collect();
-                eprintln!(
-                    "trolley {:2} {:?} till {:?} pos {:?} slot {:?} at ({:.2}, {:.2}) device {} \
-                     stopped {} path ahead {ahead:?}",
-                    t.number,
-                    t.phase.phase,
-                    t.phase.till,
-                    t.phase.queue_position,
-                    t.phase.slot,
-                    t.pose.x,
-                    t.pose.y,
-                    t.device,
-                    t.stopped
-                );
-            }
-            for t in &snap.tills {
-                eprintln!("till {} serving {:?} queue {:?}", t.id, t.serving, t.queue);
-            }
+            dump_fleet(&fleet).await;
             panic!("a trolley run failed: {r:?}");
         };
         assert!(in_trip_order(&phases), "trolley {n}: {phases:?}");
@@ -957,6 +918,27 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
         }
         tills.insert(till.expect("a till"));
     }
+    let paid = started.elapsed();
+    // Paid, their sockets closed: the server drives them all on to the pickup bay, out of the
+    // lanes and past the queues, still watched.
+    let numbers: Vec<u32> = tokens.keys().map(|&n| n as u32).collect();
+    let end = Instant::now() + Duration::from_secs(300);
+    loop {
+        let snap = fleet.snapshot().await.unwrap();
+        let parked = numbers.iter().all(|n| {
+            snap.trolleys
+                .iter()
+                .any(|t| t.number == *n && t.phase.phase == Some(TripPhase::ReadyForPickup))
+        });
+        if parked {
+            break;
+        }
+        if Instant::now() > end || watcher.is_finished() {
+            dump_fleet(&fleet).await;
+            panic!("not every trolley reached the pickup bay within 300 s of being paid");
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
     done.cancel();
     assert!(
         tills.len() >= 2,
@@ -964,10 +946,35 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
     );
     let (pair, shelf, person) = watcher.await.expect("no trolley touched anything");
     eprintln!(
-        "30 trolleys paid after {:.0} s; closest: trolleys {pair:.3} m, shelves {shelf:.3} m, \
-         people {person:.3} m; tills used {tills:?}",
+        "30 trolleys paid after {:.0} s, at the pickup bay after {:.0} s; closest: trolleys \
+         {pair:.3} m, shelves {shelf:.3} m, people {person:.3} m; tills used {tills:?}",
+        paid.as_secs_f64(),
         started.elapsed().as_secs_f64()
     );
+}
+
+/// Prints the whole fleet (to tell a jam from a slow machine when a stress run fails).
+async fn dump_fleet(fleet: &Fleet) {
+    let snap = fleet.snapshot().await.unwrap();
+    for t in &snap.trolleys {
+        let ahead: Vec<_> = t.path.iter().take(3).collect();
+        eprintln!(
+            "trolley {:2} {:?} till {:?} pos {:?} slot {:?} at ({:.2}, {:.2}) device {} \
+             stopped {} path ahead {ahead:?}",
+            t.number,
+            t.phase.phase,
+            t.phase.till,
+            t.phase.queue_position,
+            t.phase.slot,
+            t.pose.x,
+            t.pose.y,
+            t.device,
+            t.stopped
+        );
+    }
+    for t in &snap.tills {
+        eprintln!("till {} serving {:?} queue {:?}", t.id, t.serving, t.queue);
+    }
 }
 
 /// Fills and checks out trolley `n` over REST (a cashier may do both); its assigned till.
