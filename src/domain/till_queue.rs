@@ -453,6 +453,55 @@ impl TillQueues {
         Ok(moves)
     }
 
+    /// Puts `till`'s queue in the order its trolleys stand in the lane. A trolley that has not
+    /// been in a slot of this queue yet gives its place to the one right behind it in the FIFO
+    /// when that one stands in the next slot and `behind(trolley, slot)` says the first is not
+    /// ahead of that slot's place (it is outside the lane, level with the slot, or further
+    /// out). A trolley that checked out far away would otherwise keep a slot ahead of trolleys
+    /// already standing in the lane, to be reached only by overtaking them inside it (measured:
+    /// a 300 s jam in a 30-trolley run). One pass from the front, so a trolley can drop back
+    /// several places at once. Returns the new targets of the trolleys that swapped.
+    pub fn reorder(
+        &mut self,
+        till: TillId,
+        behind: impl Fn(u32, u32) -> bool,
+    ) -> Result<Vec<Move>, QueueError> {
+        let t = self.till_mut(till)?;
+        let mut moves: Vec<Move> = Vec::new();
+        for i in 1..t.queue.len() {
+            let (a, b) = (t.queue[i - 1], t.queue[i]);
+            let swap = match (a.slot, b.slot) {
+                (Some(k), Some(next)) => {
+                    next == k + 1 && !a.joined && !a.in_slot && b.in_slot && behind(a.trolley, next)
+                }
+                _ => false,
+            };
+            if !swap {
+                continue;
+            }
+            let (k, next) = (a.slot.unwrap_or(0), b.slot.unwrap_or(0));
+            t.queue[i - 1] = QueueEntry {
+                slot: Some(k),
+                in_slot: false,
+                ..b
+            };
+            t.queue[i] = QueueEntry {
+                slot: Some(next),
+                in_slot: false,
+                ..a
+            };
+            for (trolley, slot) in [(b.trolley, k), (a.trolley, next)] {
+                moves.retain(|m| m.trolley != trolley);
+                moves.push(Move {
+                    trolley,
+                    till,
+                    slot,
+                });
+            }
+        }
+        Ok(moves)
+    }
+
     /// Lets the head into the till if it is in slot 0, the till is open and free, and `clear`
     /// (no other trolley within 2 m of the till: see [`clear_of_others`]). Returns the trolley
     /// let in (trip event `CalledToTill`).
@@ -801,6 +850,67 @@ mod tests {
         );
     }
 
+    #[test]
+    fn a_trolley_not_yet_in_the_lane_drops_behind_those_standing_in_it() {
+        let mut q = three(6);
+        // 25 checks out first but is far away; 27 and 29 arrive in slots 1 and 2.
+        for n in [25, 27, 29] {
+            q.assign(n, 1, 2, 0).unwrap();
+        }
+        q.arrived(27).unwrap();
+        q.arrived(29).unwrap();
+        // Nobody moves while the rule says 25 is ahead of them.
+        assert!(q.reorder(1, |_, _| false).unwrap().is_empty());
+        let moves = q.reorder(1, |n, _| n == 25).unwrap();
+        let order: Vec<(u32, Option<u32>, bool)> = q
+            .till(1)
+            .unwrap()
+            .queue
+            .iter()
+            .map(|e| (e.trolley, e.slot, e.in_slot))
+            .collect();
+        assert_eq!(
+            order,
+            vec![
+                (27, Some(0), false),
+                (29, Some(1), false),
+                (25, Some(2), false)
+            ]
+        );
+        let m = |trolley, slot| Move {
+            trolley,
+            till: 1,
+            slot,
+        };
+        assert_eq!(moves, vec![m(27, 0), m(29, 1), m(25, 2)]);
+        // Their next arrivals are one slot forward, and 25's its first.
+        assert!(!q.arrived(27).unwrap().joined && !q.arrived(29).unwrap().joined);
+        assert!(q.arrived(25).unwrap().joined);
+        assert_eq!(q.position_of(25), Some((1, 3)));
+    }
+
+    #[test]
+    fn reorder_leaves_alone_who_has_queued_or_is_not_yet_standing() {
+        let mut q = three(6);
+        for n in [1, 2, 3] {
+            q.assign(n, 1, 2, 0).unwrap();
+        }
+        // 2 is still driving to its slot: 1 keeps its place.
+        assert!(q.reorder(1, |_, _| true).unwrap().is_empty());
+        // 1 has been in its slot (it is moving up): it keeps its place too.
+        for n in [1, 2, 3] {
+            q.arrived(n).unwrap();
+        }
+        assert!(q.reorder(1, |_, _| true).unwrap().is_empty());
+        // Without slots (the lane is full) nobody swaps either.
+        let mut q = three(1);
+        for n in [1, 2, 3] {
+            q.assign(n, 1, 2, 0).unwrap();
+        }
+        assert!(q.reorder(1, |_, _| true).unwrap().is_empty());
+        assert_eq!(q.reorder(9, |_, _| true), Err(QueueError::UnknownTill(9)));
+    }
+
     /// Queue invariants: targets strictly increase along each FIFO and stay inside the lane,
     /// trolleys without a slot come last, and no trolley is in two places.
     fn check_invariants(q: &TillQueues) -> Result<(), TestCaseError> {
@@ -837,6 +947,7 @@ mod tests {
         Remove(u32),
         Open(TillId),
         Close(TillId),
+        Reorder(TillId, u32),
     }
 
     fn op() -> impl Strategy<Value = Op> {
@@ -849,6 +960,7 @@ mod tests {
             1 => (1u32..25).prop_map(Op::Remove),
             1 => (1u32..4).prop_map(Op::Open),
             1 => (1u32..4).prop_map(Op::Close),
+            2 => (1u32..4, 0u32..25).prop_map(|(t, n)| Op::Reorder(t, n)),
         ]
     }
 
@@ -891,6 +1003,15 @@ mod tests {
                         q.rebalance(|n, to| Some(u64::from(n * to) * 500), 1);
                     }
                     Op::Close(t) => { let _ = q.close(t, |n, to| Some(u64::from(n + to) * 100)); }
+                    // Trolleys numbered above `far` are "behind".
+                    Op::Reorder(t, far) => {
+                        let mut was: Vec<u32> = before[t as usize - 1].clone();
+                        q.reorder(t, |n, _| n > far).unwrap();
+                        let mut now: Vec<u32> = q.till(t).unwrap().queue.iter().map(|e| e.trolley).collect();
+                        was.sort_unstable();
+                        now.sort_unstable();
+                        prop_assert_eq!(was, now, "reorder keeps the same trolleys");
+                    }
                 }
                 check_invariants(&q)?;
                 for &n in &present { prop_assert!(q.position_of(n).is_some(), "lost trolley {}", n); }
@@ -917,7 +1038,7 @@ mod tests {
         /// every trolley that checks out ends `released`.
         #[test]
         fn queue_results_are_legal_trip_steps(
-            ops in proptest::collection::vec((0u8..7, 1u32..9, 1u32..4), 0..150),
+            ops in proptest::collection::vec((0u8..8, 1u32..9, 1u32..4), 0..150),
             slots in 1u32..4,
         ) {
             use crate::domain::trip::{Trip, TripEvent as T, TripPhase};
@@ -974,6 +1095,9 @@ mod tests {
                             prop_assert!(step(&mut trips, n, T::Reopened).is_ok());
                         }
                     }
+                    // Some trolleys are behind in the lane: swaps give only new targets, and
+                    // the arrivals after them must still be legal trip steps.
+                    6 => { q.reorder(t, |m, _| m % 3 == n % 3).unwrap(); }
                     _ => {
                         let moved = if n % 2 == 0 {
                             q.close(t, |n, to| Some(u64::from(n + to) * 1_000)).unwrap_or_default()

@@ -576,6 +576,22 @@ impl Controller {
         let ids: Vec<TillId> = self.queues.tills().map(|t| t.id).collect();
         let board = self.board.all();
         for t in ids {
+            // Trolleys standing in the lane go before those still on their way to it.
+            if let Some(g) = self.map.till(t) {
+                let units = &self.units;
+                let at = |n: u32| {
+                    let idx = units.get(&n)?.h.idx;
+                    board.get(idx).map(|e| e.pos)
+                };
+                if let Ok(moves) = self
+                    .queues
+                    .reorder(t, |n, slot| at(n).is_some_and(|p| g.behind(p, slot)))
+                {
+                    for m in moves {
+                        self.set_target(m.trolley, Target::Slot(m.till, m.slot));
+                    }
+                }
+            }
             let moves = match self.queues.advance(t) {
                 Ok(m) => m,
                 Err(_) => continue,

@@ -73,6 +73,28 @@ fn pt(xy: [Real; 2]) -> Point2<Real> {
     Point2::new(xy[0], xy[1])
 }
 
+/// How far from its axis a trolley still counts as inside a queue lane [m].
+const LANE_HALF_M: Real = 1.5;
+/// A trolley less than this ahead of a slot's place counts as level with it [m].
+const LEVEL_M: Real = 0.5;
+
+impl TillGeom {
+    /// Whether a trolley at `p` is not ahead of slot `slot`'s place in this till's lane: outside
+    /// the lane (more than `LANE_HALF_M` from its axis, stop to one slot past the last), level
+    /// with the slot, or further out. For `TillQueues::reorder`.
+    pub fn behind(&self, p: Point2<Real>, slot: u32) -> bool {
+        let Some(&at) = self.slots.get(slot as usize) else {
+            return false;
+        };
+        let out = lane_out(self.stop, &self.slots);
+        let mouth = self.slots[self.slots.len() - 1] + out;
+        if segment_segment_distance(self.stop, mouth, p, p) > LANE_HALF_M {
+            return true;
+        }
+        (p - self.stop).dot(&out) > (at - self.stop).dot(&out) - LEVEL_M
+    }
+}
+
 impl MapState {
     /// Validates and prepares a map (milliseconds: call it off the async threads).
     pub fn prepare(map: StoreMap, version: u64, cfg: &FleetConfig) -> Result<Self, FleetError> {
@@ -803,6 +825,30 @@ mod tests {
                 assert!(m.world.route().route(&m.world, m.bay[0], *s).is_some());
             }
         }
+    }
+
+    #[test]
+    fn a_trolley_is_behind_a_slot_when_outside_the_lane_or_not_clearly_ahead() {
+        let m = MapState::prepare(demo_store(), 1, &FleetConfig::default()).unwrap();
+        // Till 3: stop (58.5, 30), slots 55.5 … 49.5 along y = 30, the mouth at x 48.5.
+        let t = &m.tills[2];
+        let at = |x, y| Point2::new(x, y);
+        assert!(
+            !t.behind(at(52.5, 30.0), 4),
+            "in the lane, well ahead of slot 4"
+        );
+        assert!(
+            t.behind(at(49.28, 29.23), 4),
+            "beside slot 4 (the jam of a stress run)"
+        );
+        assert!(t.behind(at(49.28, 29.23), 3));
+        assert!(t.behind(at(47.0, 30.0), 4), "at the mouth");
+        assert!(
+            t.behind(at(52.5, 26.0), 1),
+            "beside the lane, behind its wall"
+        );
+        assert!(!t.behind(at(55.0, 30.0), 1));
+        assert!(!t.behind(at(55.0, 30.0), 9), "no such slot");
     }
 
     #[test]
