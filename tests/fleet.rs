@@ -510,17 +510,27 @@ async fn a_trolley_restored_short_of_its_till_whose_bill_was_paid_leaves_for_pic
     for n in 1..=3 {
         fleet.checkout(n, 4).await.unwrap();
     }
+    // Whoever gets there first is served; the next stands in the queue.
+    let first = |s: &tillway::runtime::fleet::FleetSnapshot, p| {
+        (1..=3).find(|&n| phase_of(s, n) == Some(p))
+    };
     until(fleet, 6_000, |s| {
-        phase_of(s, 1) == Some(TripPhase::AtTill) && phase_of(s, 2) == Some(TripPhase::Queued)
+        first(s, TripPhase::AtTill).is_some() && first(s, TripPhase::Queued).is_some()
     })
     .await;
+    let s = fleet.snapshot().await.unwrap();
+    let (a, b) = (
+        first(&s, TripPhase::AtTill).unwrap(),
+        first(&s, TripPhase::Queued).unwrap(),
+    );
+    let c = 6 - a - b;
     let store = run.store.clone();
     run.stop().await;
 
-    // The crash lost trolley 1's arrival at the till: its latest record is `to_till`, while the
-    // bill (written first, in the database) was paid at the till.
+    // The crash lost a's arrival at the till: its latest record is `to_till`, while the bill
+    // (written first, in the database) was paid at the till.
     let (mut records, queues) = store.load();
-    for r in records.iter_mut().filter(|r| r.trolley == 1) {
+    for r in records.iter_mut().filter(|r| r.trolley == a) {
         let t = r.trip.as_mut().unwrap();
         assert_eq!(t.phase, TripPhase::AtTill);
         t.phase = TripPhase::ToTill;
@@ -538,21 +548,25 @@ async fn a_trolley_restored_short_of_its_till_whose_bill_was_paid_leaves_for_pic
     }
     fleet.restore(records, queues).await.unwrap();
     let s = fleet.snapshot().await.unwrap();
-    assert_eq!(phase_of(&s, 1), Some(TripPhase::ToTill));
-    assert_eq!(phase_of(&s, 2), Some(TripPhase::Queued));
-    fleet.settled(1).await.unwrap();
-    // Trolley 2 queued with a paid bill (two records lost) leaves the queue for pickup too.
-    fleet.settled(2).await.unwrap();
+    assert_eq!(phase_of(&s, a), Some(TripPhase::ToTill));
+    assert_eq!(phase_of(&s, b), Some(TripPhase::Queued));
+    fleet.settled(a).await.unwrap();
+    // b queued with a paid bill (two records lost) leaves the queue for pickup too.
+    fleet.settled(b).await.unwrap();
     let s = fleet.snapshot().await.unwrap();
-    assert_eq!(phase_of(&s, 1), Some(TripPhase::ToPickup));
-    assert_eq!(phase_of(&s, 2), Some(TripPhase::ToPickup));
+    assert_eq!(phase_of(&s, a), Some(TripPhase::ToPickup));
+    assert_eq!(phase_of(&s, b), Some(TripPhase::ToPickup));
     let till = &s.tills[0];
-    assert_eq!((till.serving, till.queue.clone()), (None, vec![3]), "{s:?}");
+    assert_eq!(till.serving, None, "{s:?}");
+    assert!(
+        !till.queue.contains(&a) && !till.queue.contains(&b),
+        "{s:?}"
+    );
     // Settling again changes nothing; a trolley without a trip cannot be settled.
-    fleet.settled(1).await.unwrap();
+    fleet.settled(a).await.unwrap();
     fleet.add_trolley(9, None).await.unwrap();
     assert!(fleet.settled(9).await.is_err());
-    // The till is free again: trolley 3 is served.
-    until(fleet, 6_000, |s| phase_of(s, 3) == Some(TripPhase::AtTill)).await;
+    // The till is free again: c is served.
+    until(fleet, 6_000, |s| phase_of(s, c) == Some(TripPhase::AtTill)).await;
     run.stop().await;
 }
