@@ -1,7 +1,8 @@
 // The live store map in SVG, drawn from GET /api/v1/map: fixtures, tills with their queue
 // lanes, places, trolleys (number, phase colour, heading), each moving trolley's path ahead,
-// and people. Pan by dragging, zoom with the wheel or the buttons. Store frame: x east, y north,
-// metres; SVG y grows down, so y is flipped once here (sy = ymax − y).
+// and people. Pan by dragging (mouse or one finger), zoom with the wheel, a pinch or the
+// buttons. Store frame: x east, y north, metres; SVG y grows down, so y is flipped once here
+// (sy = ymax − y).
 
 const NS = 'http://www.w3.org/2000/svg';
 const MOVING = new Set(['to_queue', 'queued', 'to_till', 'to_pickup', 'released']);
@@ -194,21 +195,55 @@ export class StoreMapView {
       const [px, py] = this.toStore(e.clientX, e.clientY);
       this.zoom(e.deltaY > 0 ? 1.15 : 1 / 1.15, px, py);
     }, { passive: false });
-    let drag = null;
+    // One pointer pans; two (a pinch on a tablet) zoom about their midpoint and pan with it.
+    // Each gesture restarts from the current view whenever a finger is added or lifted.
+    const pointers = new Map(); // pointerId → { x, y } [client px]
+    let gesture = null;
+    const restart = () => {
+      const pts = [...pointers.values()];
+      if (pts.length === 1) {
+        const [p] = pts;
+        gesture = { kind: 'pan', x: p.x, y: p.y, view: [...this.view], s: this.toStore(p.x, p.y)[2] };
+      } else if (pts.length >= 2) {
+        const [a, b] = pts;
+        const mx = (a.x + b.x) / 2;
+        const my = (a.y + b.y) / 2;
+        gesture = { kind: 'pinch', d: Math.hypot(a.x - b.x, a.y - b.y), mid: this.toStore(mx, my), view: [...this.view] };
+      } else {
+        gesture = null;
+      }
+      this.root.classList.toggle('panning', gesture != null);
+    };
     this.root.addEventListener('pointerdown', (e) => {
       if (e.target.closest('.trolley')) return;
-      drag = { x: e.clientX, y: e.clientY, view: [...this.view], s: this.toStore(e.clientX, e.clientY)[2] };
+      pointers.set(e.pointerId, { x: e.clientX, y: e.clientY });
       this.root.setPointerCapture(e.pointerId);
-      this.root.classList.add('panning');
+      restart();
     });
     this.root.addEventListener('pointermove', (e) => {
-      if (!drag) return;
-      const dx = (e.clientX - drag.x) / drag.s;
-      const dy = (e.clientY - drag.y) / drag.s;
-      this.view = [drag.view[0] - dx, drag.view[1] - dy, drag.view[2], drag.view[3]];
+      if (!pointers.has(e.pointerId) || !gesture) return;
+      pointers.set(e.pointerId, { x: e.clientX, y: e.clientY });
+      const g = gesture;
+      if (g.kind === 'pan') {
+        const dx = (e.clientX - g.x) / g.s;
+        const dy = (e.clientY - g.y) / g.s;
+        this.view = [g.view[0] - dx, g.view[1] - dy, g.view[2], g.view[3]];
+        this.applyView();
+        return;
+      }
+      const [a, b] = [...pointers.values()];
+      const d = Math.hypot(a.x - b.x, a.y - b.y);
+      this.view = [...g.view];
+      this.zoom(g.d / Math.max(d, 1), g.mid[0], g.mid[1]);
+      // Keep the store point that was under the fingers' midpoint under it.
+      const [sx, sy] = this.toStore((a.x + b.x) / 2, (a.y + b.y) / 2);
+      this.view[0] += g.mid[0] - sx;
+      this.view[1] += g.mid[1] - sy;
       this.applyView();
     });
-    const end = () => { drag = null; this.root.classList.remove('panning'); };
+    const end = (e) => {
+      if (pointers.delete(e.pointerId)) restart();
+    };
     this.root.addEventListener('pointerup', end);
     this.root.addEventListener('pointercancel', end);
   }
