@@ -1,9 +1,13 @@
-//! The dashboard and the display board in a real browser: starts the real server in-process
-//! (port 0, the demo store on a fresh SQLite file), then runs `tests/browser/dashboard.mjs`,
-//! which drives Debian's `chromium` through `playwright-core` (never a downloaded browser).
+//! The dashboard and the display board in real browsers: each test starts the real server
+//! in-process (port 0, the demo store on a fresh SQLite file), then runs
+//! `tests/browser/dashboard.mjs`, which drives Debian's `chromium` (DevTools protocol) or
+//! `firefox-esr` (WebDriver BiDi) through `puppeteer-core`, never a downloaded browser. The
+//! script is the same for both: desktop, board, restart and tablet checks.
 //!
-//! Without `/usr/bin/chromium` or `tests/browser/node_modules` the test prints a skip notice and
-//! passes, unless `TILLWAY_REQUIRE_BROWSER=1` (CI sets it), which makes it fail instead.
+//! A test whose browser, `node` or `tests/browser/node_modules` is missing prints a skip notice
+//! and passes, unless `TILLWAY_REQUIRE_BROWSER=1` (CI sets it), which makes it fail instead.
+//! The two tests take turns (a lock): two browsers and two servers at once on a busy 2-core
+//! machine would only make both slower and flakier.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -16,22 +20,43 @@ use tillway::config::Config;
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio_util::sync::CancellationToken;
 
-const CHROMIUM: &str = "/usr/bin/chromium";
+/// A browser the script can drive: its name on the script's command line, its executable and
+/// the Debian package that installs it.
+struct Browser {
+    name: &'static str,
+    path: &'static str,
+    package: &'static str,
+}
+
+const CHROMIUM: Browser = Browser {
+    name: "chromium",
+    path: "/usr/bin/chromium",
+    package: "chromium",
+};
+const FIREFOX: Browser = Browser {
+    name: "firefox",
+    path: "/usr/bin/firefox-esr",
+    package: "firefox-esr",
+};
+
+/// One browser test at a time (see the module doc).
+static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 /// Generous: the script waits for trolleys to drive to a till on a busy 2-core machine.
-const SCRIPT_DEADLINE: Duration = Duration::from_secs(300);
+const SCRIPT_DEADLINE: Duration = Duration::from_secs(420);
 
 fn browser_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/browser")
 }
 
 /// Why the browser test cannot run here, if it cannot.
-fn missing() -> Option<String> {
-    if !Path::new(CHROMIUM).exists() {
+fn missing(browser: &Browser) -> Option<String> {
+    if !Path::new(browser.path).exists() {
         return Some(format!(
-            "{CHROMIUM} is missing (apt-get install -y chromium)"
+            "{} is missing (apt-get install -y {})",
+            browser.path, browser.package
         ));
     }
-    if !browser_dir().join("node_modules/playwright-core").is_dir() {
+    if !browser_dir().join("node_modules/puppeteer-core").is_dir() {
         return Some("tests/browser/node_modules is missing (cd tests/browser && npm ci)".into());
     }
     if std::process::Command::new("node")
@@ -46,13 +71,24 @@ fn missing() -> Option<String> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn dashboard_and_board_in_chromium() {
-    if let Some(why) = missing() {
+    run(&CHROMIUM).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dashboard_and_board_in_firefox() {
+    run(&FIREFOX).await;
+}
+
+/// Runs the script in `browser` against a fresh server, answering its restart requests.
+async fn run(browser: &Browser) {
+    if let Some(why) = missing(browser) {
         if std::env::var("TILLWAY_REQUIRE_BROWSER").is_ok_and(|v| v == "1") {
             panic!("TILLWAY_REQUIRE_BROWSER=1 but {why}");
         }
-        eprintln!("notice: skipping the browser test: {why}");
+        eprintln!("notice: skipping the {} test: {why}", browser.name);
         return;
     }
+    let _turn = ONE_AT_A_TIME.lock().await;
 
     let data = tempfile::tempdir().expect("temp dir");
     let mut server = Server::start("127.0.0.1:0", data.path()).await;
@@ -65,6 +101,7 @@ async fn dashboard_and_board_in_chromium() {
         .arg(&base)
         .arg(&server.creds)
         .arg(&shots)
+        .arg(browser.name)
         .current_dir(browser_dir())
         .env("TILLWAY_BROWSER_HARNESS", "1")
         .stdin(Stdio::piped())
@@ -87,7 +124,10 @@ async fn dashboard_and_board_in_chromium() {
         let line = tokio::time::timeout_at(deadline, lines.next_line())
             .await
             .unwrap_or_else(|_| {
-                panic!("the browser script did not finish within {SCRIPT_DEADLINE:?}:\n{stdout}")
+                panic!(
+                    "the {} script did not finish within {SCRIPT_DEADLINE:?}:\n{stdout}",
+                    browser.name
+                )
             })
             .expect("read the script's output");
         let Some(line) = line else { break };
@@ -123,7 +163,8 @@ async fn dashboard_and_board_in_chromium() {
     server.stop().await;
     assert!(
         status.success(),
-        "the browser script failed ({status}):\n--- stdout\n{stdout}\n--- stderr\n{stderr}"
+        "the {} script failed ({status}):\n--- stdout\n{stdout}\n--- stderr\n{stderr}",
+        browser.name
     );
 }
 

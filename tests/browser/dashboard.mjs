@@ -1,27 +1,60 @@
-// The dashboard and the display board in Debian's chromium, driven by playwright-core.
+// The dashboard and the display board in a real browser, driven by puppeteer-core: Debian's
+// chromium (over the DevTools protocol) or Debian's firefox-esr (over WebDriver BiDi). One
+// script, the same checks in both; nothing downloads a browser.
 //
-//   node tests/browser/dashboard.mjs <base_url> <credentials.json> <screenshot dir>
+//   node tests/browser/dashboard.mjs <base_url> <credentials.json> <screenshot dir> <chromium|firefox>
 //
 // tests/browser.rs starts the server and runs this. Steps: sign in as the cashier; the map shows
 // the demo trolleys; checkouts made through the scanner REST route appear on the till panels; a
 // cashier void from the page; the trolley reaches its till; calling it shows on the board;
-// paying cash from the page shows the change and moves the trip on. Screenshots of the
-// dashboard, a bill and the board go to the screenshot dir. Exit code 0 only if every step passed.
+// paying cash from the page shows the change and moves the trip on; a server restart; then the
+// dashboard on a tablet (landscape and portrait, touch): no horizontal overflow, every till panel
+// and the map reachable, a tap opens a bill whose buttons are touch-sized, a one-finger drag pans
+// and a pinch and the buttons zoom the map. Screenshots go to the screenshot dir (Chromium's
+// under the names the README shows, Firefox's with a `-firefox` suffix). Exit code 0 only if
+// every step passed.
+//
+// Rejected: playwright-core's Firefox over WebDriver BiDi (channel `moz-firefox`): 1.66 sends
+// `emulation.setMediaFeaturesOverride` when it creates a context, which firefox-esr 153 does not
+// know ("unknown command"), so no page can be opened at all.
 
 import { readFileSync } from 'node:fs';
 import { join } from 'node:path';
 import { createInterface } from 'node:readline';
-import { chromium } from 'playwright-core';
+import puppeteer from 'puppeteer-core';
 
-const [base, credsPath, shots] = process.argv.slice(2);
+const [base, credsPath, shots, which = 'chromium'] = process.argv.slice(2);
 if (!base || !credsPath || !shots) {
-  console.error('usage: node dashboard.mjs <base_url> <credentials.json> <screenshot dir>');
+  console.error('usage: node dashboard.mjs <base_url> <credentials.json> <screenshot dir> <chromium|firefox>');
   process.exit(2);
+}
+const BROWSERS = {
+  chromium: {
+    browser: 'chrome',
+    executablePath: '/usr/bin/chromium',
+    args: ['--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage', '--disable-background-networking'],
+    suffix: '',
+    shots: ['dashboard', 'bill', 'board', 'tablet', 'tablet-portrait'],
+  },
+  firefox: {
+    browser: 'firefox', executablePath: '/usr/bin/firefox-esr', args: [], suffix: '-firefox',
+    shots: ['dashboard', 'tablet'], // the rest looks as in Chromium
+  },
+};
+const engine = BROWSERS[which];
+if (!engine) {
+  console.error(`unknown browser ${which}: chromium or firefox`);
+  process.exit(2);
+}
+/** Saves a screenshot of `page` as `name` (with the browser's suffix) if this browser keeps it. */
+async function snap(page, name) {
+  if (engine.shots.includes(name)) await page.screenshot({ path: join(shots, `${name}${engine.suffix}.png`) });
 }
 const creds = JSON.parse(readFileSync(credsPath, 'utf8'));
 const LONG = 120_000; // trolleys drive across the store on a busy machine
 
-const log = (...a) => console.log(new Date().toISOString().slice(11, 19), ...a);
+const log = (...a) => console.log(new Date().toISOString().slice(11, 19), `[${which}]`, ...a);
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 // tests/browser.rs (which sets TILLWAY_BROWSER_HARNESS=1) answers STOP and START on stdin:
 // it stops the server, then starts it again on the same port and data.
@@ -51,10 +84,33 @@ function check(cond, what) {
   if (!cond) throw new Error(`check failed: ${what}`);
 }
 
-/** Whether the server serves a route (anything but 404 or 405 to a bare GET). */
-async function serves(path) {
-  const r = await fetch(base + path, { headers: { Authorization: `Bearer ${creds.cashier}` } });
-  return r.status !== 404 && r.status !== 405;
+// The few page helpers the checks need, on puppeteer's API. Locators wait for the element to
+// be visible, enabled and still before acting, as a person would.
+const text = (p, sel) => p.$eval(sel, (e) => e.textContent);
+const attr = (p, sel, name) => p.$eval(sel, (e, n) => e.getAttribute(n), name);
+const count = async (p, sel) => (await p.$$(sel)).length;
+const click = (p, sel) => p.locator(sel).click();
+const fill = (p, sel, value) => p.locator(sel).fill(value);
+// Waits poll on a timer, not on animation frames: puppeteer's default for visibility and
+// functions is requestAnimationFrame, which Chromium does not run in a page in the background
+// (the board, while the dashboard is in front), so such a wait would never end.
+const POLL = 200;
+const shown = (sel) => {
+  const e = document.querySelector(sel);
+  return !!e && e.getClientRects().length > 0 && getComputedStyle(e).visibility !== 'hidden';
+};
+async function visible(p, sel, timeout) {
+  await p.waitForFunction(shown, { polling: POLL, timeout }, sel);
+  return p.$(sel);
+}
+const hidden = (sel) => {
+  const e = document.querySelector(sel);
+  return !e || e.getClientRects().length === 0 || getComputedStyle(e).visibility === 'hidden';
+};
+const gone = (p, sel, timeout) => p.waitForFunction(hidden, { polling: POLL, timeout }, sel);
+async function tap(p, sel) {
+  const h = await visible(p, sel);
+  await h.tap();
 }
 
 async function products() {
@@ -71,7 +127,7 @@ async function scanAndCheckout(n, lines) {
   const token = creds.scanners[String(n)];
   for (const [i, [p, quantity]] of lines.entries()) {
     const r = await rest('POST', `/api/v1/trolleys/${n}/bill/scans`, token, {
-      scan_id: `browser-${n}-${i}`, code: p.gtin, quantity,
+      scan_id: `browser-${which}-${n}-${i}`, code: p.gtin, quantity,
     });
     check(r.status === 201, `scan on trolley ${n}: ${r.status} ${r.text}`);
   }
@@ -80,70 +136,192 @@ async function scanAndCheckout(n, lines) {
   return r.body;
 }
 
-const browser = await chromium.launch({
-  executablePath: '/usr/bin/chromium',
-  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage', '--disable-background-networking'],
+/** Signs in through the form (a wrong password first, when `tryWrong`). */
+async function signIn(page, tryWrong) {
+  await page.goto(base + '/');
+  await visible(page, '#login-form');
+  if (tryWrong) {
+    await fill(page, '#username', creds.cashier_login.username);
+    await fill(page, '#password', 'wrong password');
+    await click(page, '#login-form button[type=submit]');
+    await visible(page, '#login-error');
+    log('a wrong password is refused:', await text(page, '#login-error'));
+  }
+  await fill(page, '#username', creds.cashier_login.username);
+  await fill(page, '#password', creds.cashier_login.password);
+  await click(page, '#login-form button[type=submit]');
+  await visible(page, '#live-view');
+}
+
+const consoleErrors = [];
+function watch(p, name) {
+  p.on('pageerror', (e) => consoleErrors.push(`${name}: ${e}`));
+  // The pages run under script-src 'self' and style-src 'self': any violation fails the test.
+  p.on('console', (m) => {
+    if (/Content.Security.Policy/i.test(m.text())) consoleErrors.push(`${name}: ${m.text()}`);
+  });
+  p.setDefaultTimeout(30_000);
+}
+
+/** The map's viewBox as [x, y, w, h]. */
+const viewBox = (p) => p.$eval('#map svg', (s) => s.getAttribute('viewBox').split(/\s+/).map(Number));
+
+/**
+ * The dashboard on a tablet-sized touch screen: layout, a tap on a trolley, touch-sized buttons,
+ * pan with one finger, zoom with a pinch and with the buttons. `n` is a trolley standing still
+ * in a queue (no simulated cashier takes it away).
+ */
+async function tablet(browser, tills, n) {
+  const ctx = await browser.createBrowserContext();
+  const page = await ctx.newPage();
+  lastPage = page;
+  watch(page, 'tablet');
+  for (const [name, width, height] of [['tablet', 1024, 768], ['tablet-portrait', 768, 1024]]) {
+    await page.setViewport({ width, height, hasTouch: true, isMobile: true });
+    if (name === 'tablet') await signIn(page, false);
+    else await page.reload();
+    await visible(page, '#live-view');
+    await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, { polling: POLL, timeout: 30_000 });
+    await page.waitForFunction((k) => document.querySelectorAll('.till-panel').length === k, { polling: POLL, timeout: 30_000 }, tills);
+    const where = `${name} ${width}×${height}`;
+
+    // Nothing sticks out sideways: the page never scrolls horizontally.
+    const overflow = await page.evaluate(() => ({
+      scroll: document.documentElement.scrollWidth, inner: window.innerWidth,
+    }));
+    check(overflow.scroll <= overflow.inner, `${where}: no horizontal overflow (${overflow.scroll} > ${overflow.inner} px)`);
+
+    // Every till panel and the map can be scrolled to and then lies whole across the screen.
+    const placed = await page.evaluate(() => [...document.querySelectorAll('.till-panel'), document.querySelector('#map svg')]
+      .map((e) => {
+        e.scrollIntoView({ block: 'nearest' });
+        const r = e.getBoundingClientRect();
+        return {
+          what: e.dataset.till ? `till panel ${e.dataset.till}` : 'map',
+          left: r.left, right: r.right, top: r.top, bottom: r.bottom, width: r.width, height: r.height,
+          iw: window.innerWidth, ih: window.innerHeight,
+        };
+      }));
+    for (const r of placed) {
+      check(r.left >= 0 && r.right <= r.iw + 0.5 && r.top >= -0.5 && r.top < r.ih && r.width > 100 && r.height > 40,
+        `${where}: ${r.what} is on screen once scrolled to: ${JSON.stringify(r)}`);
+    }
+    // Nor does anything stick out of its own box (clipped by the scrolling side column).
+    const clipped = await page.evaluate(() => {
+      const side = document.querySelector('.side');
+      const edge = side.getBoundingClientRect().right;
+      return [...side.querySelectorAll('*')].filter((e) => e.getBoundingClientRect().right > edge + 0.5)
+        .map((e) => `${e.tagName.toLowerCase()}.${e.className} right ${e.getBoundingClientRect().right.toFixed(1)} > ${edge.toFixed(1)} px`);
+    });
+    check(clipped.length === 0, `${where}: nothing is cut off on the right: ${clipped.join('; ')}`);
+    const links = await page.evaluate(() => [...document.querySelectorAll('.till-panel button')]
+      .map((b) => b.getBoundingClientRect().height));
+    check(links.length >= 2 && links.every((h) => h >= 40), `${where}: the till panels' buttons are touch-sized: ${links.join(', ')} px`);
+    const map = placed.at(-1);
+    check(map.height >= 250 && map.bottom <= map.ih + 0.5, `${where}: the map is at least 250 px high and whole: ${JSON.stringify(map)}`);
+
+    // A tap on the trolley opens its bill; every button in it is at least 40 px high.
+    const trolley = `#map g.trolley[data-number="${n}"]`;
+    await page.$eval('#map', (e) => e.scrollIntoView({ block: 'nearest' }));
+    // Where a person sees it: its circle's centre, once drawn inside the map on screen.
+    const at = await (await page.waitForFunction((sel) => {
+      const c = document.querySelector(`${sel} .body`)?.getBoundingClientRect();
+      const m = document.querySelector('#map svg').getBoundingClientRect();
+      const x = c && c.left + c.width / 2;
+      const y = c && c.top + c.height / 2;
+      return c && c.width > 0 && x > m.left && x < m.right && y > m.top && y < m.bottom
+        && y > 0 && y < innerHeight && { x, y };
+    }, { polling: POLL, timeout: 15_000 }, trolley)).jsonValue();
+    await page.touchscreen.tap(at.x, at.y);
+    await visible(page, '#bill-dialog[open] .bill-actions button');
+    check((await text(page, '#bill-title')).includes(`Trolley ${n}`), `${where}: the tap opened trolley ${n}`);
+    // One evaluation, not $$eval: a re-render between finding and measuring detaches them.
+    const buttons = await page.evaluate(() => [...document.querySelectorAll('#bill-dialog button')]
+      .filter((b) => b.getClientRects().length)
+      .map((b) => ({ text: b.textContent.trim(), h: b.getBoundingClientRect().height, w: b.getBoundingClientRect().width })));
+    check(buttons.length >= 3, `${where}: the bill shows its actions: ${JSON.stringify(buttons)}`);
+    for (const b of buttons) check(b.h >= 40 && b.w >= 40, `${where}: button "${b.text}" is touch-sized: ${b.w}×${b.h} px`);
+    const box = await page.$eval('#bill-dialog', (d) => { const r = d.getBoundingClientRect(); return { left: r.left, right: r.right, iw: innerWidth }; });
+    check(box.left >= 0 && box.right <= box.iw, `${where}: the bill fits the screen: ${JSON.stringify(box)}`);
+    await tap(page, '#bill-dialog [data-close]');
+    await gone(page, '#bill-dialog[open]');
+    log(`${where}: layout fits; a tap opened trolley ${n}; ${buttons.length} buttons ≥ 40 px`);
+
+    // One finger pans: the view moves against the finger by the distance dragged.
+    const m = await page.$eval('#map svg', (s) => { const r = s.getBoundingClientRect(); return { x: r.left + r.width / 2, y: r.top + r.height / 2, w: r.width, h: r.height }; });
+    await click(page, '#zoom-reset');
+    const v0 = await viewBox(page);
+    const scale = Math.min(m.w / v0[2], m.h / v0[3]); // px per metre (xMidYMid meet)
+    // Start on empty floor near the centre, not on a trolley (a trolley takes the tap).
+    const finger = await page.touchscreen.touchStart(m.x - 40, m.y - 40);
+    for (const k of [1, 2, 3, 4]) await finger.move(m.x - 40 + 30 * k, m.y - 40 + 15 * k);
+    await finger.end();
+    const v1 = await viewBox(page);
+    const [dx, dy] = [(v0[0] - v1[0]) * scale, (v0[1] - v1[1]) * scale];
+    check(Math.abs(dx - 120) < 12 && Math.abs(dy - 60) < 12 && v1[2] === v0[2],
+      `${where}: a one-finger drag of 120×60 px pans the map by it: ${dx.toFixed(1)}×${dy.toFixed(1)} px, ${JSON.stringify([v0, v1])}`);
+
+    // Two fingers moving apart, from 60 to 180 px, zoom in three times.
+    const a = await page.touchscreen.touchStart(m.x - 30, m.y + 10);
+    const b = await page.touchscreen.touchStart(m.x + 30, m.y + 10);
+    for (const k of [1, 2, 3, 4]) {
+      await a.move(m.x - 30 - 15 * k, m.y + 10);
+      await b.move(m.x + 30 + 15 * k, m.y + 10);
+    }
+    await a.end();
+    await b.end();
+    const v2 = await viewBox(page);
+    const zoom = v1[2] / v2[2];
+    check(Math.abs(zoom - 3) < 0.15, `${where}: a pinch from 60 to 180 px zooms in ×3 (×${zoom.toFixed(2)}): ${JSON.stringify([v1, v2])}`);
+
+    // The buttons, tapped: zoom out, then the whole store again.
+    await tap(page, '#zoom-out');
+    const v3 = await viewBox(page);
+    check(Math.abs(v3[2] / v2[2] - 1.3) < 0.01, `${where}: tapping − zooms out ×1.3: ${JSON.stringify([v2, v3])}`);
+    await tap(page, '#zoom-reset');
+    check(JSON.stringify(await viewBox(page)) === JSON.stringify(v0), `${where}: Whole store resets the view`);
+    log(`${where}: drag panned ${dx.toFixed(0)}×${dy.toFixed(0)} px; pinch zoomed ×${zoom.toFixed(2)}; buttons zoom`);
+    await page.evaluate(() => window.scrollTo(0, 0));
+    await snap(page, name);
+  }
+  await ctx.close();
+}
+
+const browser = await puppeteer.launch({
+  browser: engine.browser,
+  executablePath: engine.executablePath,
+  headless: true,
+  args: engine.args,
 });
+log('browser', await browser.version());
 const notes = [];
 let failed = false;
+let lastPage = null; // shown in failure.png when a check fails
 try {
-  const live = {
-    sessions: await serves('/api/v1/sessions/current'),
-    dashboardWs: await serves('/api/v1/dashboard/ws'),
-    displayWs: await serves('/api/v1/display/ws'),
-    trolleys: await serves('/api/v1/trolleys'),
-    payments: await serves('/api/v1/tills'), // with the tills come their call and payment routes
-  };
-  log('server routes:', JSON.stringify(live));
-
-  const contextOptions = { viewport: { width: 1366, height: 768 } };
-  if (!creds.cashier_login) {
-    // Browser sign-in ("trust") not on this server yet: the page runs on the cashier token.
-    notes.push('no cashier_login in the credentials: signed in with the cashier token header instead of the form');
-    contextOptions.extraHTTPHeaders = { Authorization: `Bearer ${creds.cashier}` };
-  }
-  const ctx = await browser.newContext(contextOptions);
+  check(creds.cashier_login, 'the credentials file names the cashier login');
   {
     const r = await fetch(base + '/');
     check((r.headers.get('content-security-policy') || '').includes("script-src 'self'"), 'the dashboard is served with its CSP');
   }
+  const ctx = await browser.createBrowserContext();
   const page = await ctx.newPage();
-  const consoleErrors = [];
-  page.on('pageerror', (e) => consoleErrors.push(String(e)));
-  // The pages run under script-src 'self' and style-src 'self': any violation fails the test.
-  const cspWatch = (p) => p.on('console', (m) => {
-    if (/Content Security Policy/i.test(m.text())) consoleErrors.push(m.text());
-  });
-  cspWatch(page);
+  lastPage = page;
+  await page.setViewport({ width: 1366, height: 768 });
+  watch(page, 'dashboard');
 
   // 1. Sign in.
-  await page.goto(base + '/');
-  if (creds.cashier_login) {
-    await page.waitForSelector('#login-form', { state: 'visible' });
-    await page.fill('#username', creds.cashier_login.username);
-    await page.fill('#password', 'wrong password');
-    await page.click('#login-form button[type=submit]');
-    await page.waitForSelector('#login-error:not([hidden])');
-    log('a wrong password is refused:', await page.textContent('#login-error'));
-    await page.fill('#password', creds.cashier_login.password);
-    await page.click('#login-form button[type=submit]');
-  }
-  await page.waitForSelector('#live-view:not([hidden])');
+  await signIn(page, true);
   log('signed in');
 
   // 2. The map with the demo trolleys.
   await page.waitForSelector('#map svg .fixture');
-  const fixtures = await page.locator('#map svg .fixture').count();
+  const fixtures = await count(page, '#map svg .fixture');
   check(fixtures >= 10, `map fixtures drawn: ${fixtures}`);
-  if (live.dashboardWs || live.trolleys) {
-    await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, null, { timeout: 30_000 });
-    log('map shows', await page.locator('#map g.trolley').count(), 'trolleys');
-  } else {
-    notes.push('neither the dashboard WebSocket nor GET /api/v1/trolleys is served: no trolleys to show');
-  }
+  await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, { polling: POLL, timeout: 30_000 });
+  log('map shows', await count(page, '#map g.trolley'), 'trolleys');
 
   // People seen by a store camera appear on the map.
-  if (await serves('/api/v1/people')) {
+  {
     const r = await rest('POST', '/api/v1/obstacles', creds.admin, {
       source: 'browser-test-camera',
       items: [
@@ -153,148 +331,127 @@ try {
       ],
     });
     check(r.status === 202, `people reported: ${r.status} ${r.text}`);
-    await page.waitForFunction(() => document.querySelectorAll('#map .person').length >= 3, null, { timeout: 15_000 });
+    await page.waitForFunction(() => document.querySelectorAll('#map .person').length >= 3, { polling: POLL, timeout: 15_000 });
     log('the map shows the people a camera reported');
-  } else {
-    notes.push('GET /api/v1/people is not served: no people on the map');
   }
 
   // 3. Checkouts through the scanner REST route appear on the till panels.
   const { plain, adult } = await products();
-  check(plain.length >= 3, 'plain demo products');
+  check(plain.length >= 5, 'plain demo products');
   const trip = await scanAndCheckout(7, [[plain[0], 3], [plain[1], 1], [plain[2], 2]]);
   log('trolley 7 checked out to till', trip.trip.till);
   const others = [];
   others.push(await scanAndCheckout(12, [[plain[3], 2], ...(adult.length ? [[adult[0], 1]] : [])]));
   others.push(await scanAndCheckout(4, [[plain[4], 4]]));
   const till = trip.trip.till;
-  if (live.dashboardWs || live.trolleys) {
-    await page.waitForSelector(`.till-panel[data-till="${till}"] .queue-item[data-trolley="7"]`, { timeout: 30_000 });
-    log('trolley 7 is on the panel of till', till);
-  } else {
-    notes.push('till panels not checked: no live trolley or till state is served');
-  }
+  await page.waitForSelector(`.till-panel[data-till="${till}"] .queue-item[data-trolley="7"]`, { timeout: 30_000 });
+  log('trolley 7 is on the panel of till', till);
 
   // 4. A cashier void from the page, while the trolley drives (bill submitted).
-  if (await page.locator('.queue-item[data-trolley="7"] .trolley-link').count()) {
-    await page.click('.queue-item[data-trolley="7"] .trolley-link');
-  } else {
-    await page.evaluate(() => { location.hash = '#trolley=7'; });
-  }
+  await click(page, '.queue-item[data-trolley="7"] .trolley-link');
   await page.waitForSelector('#bill-dialog[open] tr[data-line="1"]');
-  const before = await page.textContent('#bill-dialog tr[data-line="1"]');
+  const before = await text(page, '#bill-dialog tr[data-line="1"]');
   check(before.includes('3 ×'), `line 1 has 3 units: ${before}`);
-  await page.click('#bill-dialog tr[data-line="1"] [data-action="void"]');
+  await click(page, '#bill-dialog tr[data-line="1"] [data-action="void"]');
   await page.waitForSelector('#confirm-dialog[open]');
-  await page.click('#confirm-ok'); // no reason yet: the form refuses
-  await page.waitForTimeout(300);
-  check(await page.locator('#confirm-dialog[open]').count() === 1, 'a void without a reason is not sent');
-  await page.fill('#void-reason', 'Damaged');
-  await page.click('#confirm-ok');
-  await page.waitForFunction(() => document.querySelector('#bill-dialog tr[data-line="1"]')?.textContent.includes('2 ×'));
+  await click(page, '#confirm-ok'); // no reason yet: the form refuses
+  await sleep(300);
+  check(await count(page, '#confirm-dialog[open]') === 1, 'a void without a reason is not sent');
+  await fill(page, '#void-reason', 'Damaged');
+  await click(page, '#confirm-ok');
+  await page.waitForFunction(() => document.querySelector('#bill-dialog tr[data-line="1"]')?.textContent.includes('2 ×'), { polling: POLL });
   await page.waitForSelector('#bill-dialog .notes li');
   log('voided one unit of line 1 from the page');
   await page.waitForSelector('#bill-dialog .log');
-  check((await page.textContent('#bill-dialog .log summary')).includes('1 void'), 'the scan log shows the void');
+  check((await text(page, '#bill-dialog .log summary')).includes('1 void'), 'the scan log shows the void');
 
   // The board, open meanwhile.
   const board = await ctx.newPage();
-  await board.setViewportSize({ width: 1280, height: 720 });
-  board.on('pageerror', (e) => consoleErrors.push(`board: ${e}`));
-  cspWatch(board);
+  await board.setViewport({ width: 1280, height: 720 });
+  watch(board, 'board');
   await board.goto(base + '/display');
-  if (live.displayWs) {
-    await board.waitForSelector('.till-card');
-  } else {
-    notes.push('GET /api/v1/display/ws is not served: the board shows no tills');
-  }
+  await board.waitForSelector('.till-card');
 
-  if (live.payments && (live.dashboardWs || live.trolleys)) {
-    // 5. The trolley reaches its till: the page enables Call and Take payment.
-    await page.waitForSelector('#bill-dialog [data-action="pay"]:not([disabled])', { timeout: LONG });
-    log('trolley 7 is at till', till);
-    await page.screenshot({ path: join(shots, 'bill.png') });
+  // 5. The trolley reaches its till: the page enables Call and Take payment.
+  await page.bringToFront();
+  await page.waitForSelector('#bill-dialog [data-action="pay"]:not([disabled])', { timeout: LONG });
+  log('trolley 7 is at till', till);
+  await snap(page, 'bill');
 
-    // 6. Call the customer: the board flashes it.
-    await page.click('#bill-dialog [data-action="call"]');
-    if (live.displayWs) {
-      await board.waitForSelector(`#call .call-text[data-trolley="7"][data-till="${till}"]`, { timeout: 15_000 });
-      const text = await board.textContent('#call');
-      check(text.includes(`Trolley 7 — till ${till}`), `board call text: ${text}`);
-      check(!/[€$£]|\d+\.\d\d/.test(await board.textContent('body')), 'the board shows no prices');
-      log('the board shows the call:', text.trim());
-      await board.screenshot({ path: join(shots, 'board.png') });
-    }
+  // 6. Call the customer: the board flashes it.
+  await click(page, '#bill-dialog [data-action="call"]');
+  await board.waitForSelector(`#call .call-text[data-trolley="7"][data-till="${till}"]`, { timeout: 15_000 });
+  const called = await text(board, '#call');
+  check(called.includes(`Trolley 7 — till ${till}`), `board call text: ${called}`);
+  check(!/[€$£]|\d+\.\d\d/.test(await text(board, 'body')), 'the board shows no prices');
+  log('the board shows the call:', called.trim());
+  await snap(board, 'board');
 
-    // 7. Take cash; the change shows; the trip moves on.
-    const total = Number(await page.getAttribute('#bill-dialog [data-total]', 'data-total'));
-    await page.click('#bill-dialog [data-action="pay"]');
-    await page.waitForSelector('#confirm-dialog[open]');
-    await page.check('#pay-cash');
-    const tendered = Math.ceil((total + 1) / 1000) * 1000; // the next 10.00 above
-    await page.fill('#tendered', (tendered / 100).toFixed(2));
-    const change = await page.textContent('#change');
-    check(change.includes(((tendered - total) / 100).toFixed(2)), `change shown before paying: ${change}`);
-    await page.click('#confirm-ok');
-    await page.waitForSelector('#bill-dialog .receipt [data-change]');
-    const shown = Number(await page.getAttribute('#bill-dialog [data-change]', 'data-change'));
-    check(shown === tendered - total, `receipt change ${shown} = ${tendered} − ${total}`);
-    log('paid cash', total, 'tendered', tendered, 'change', shown);
-    await page.waitForFunction(() => {
-      const g = document.querySelector('#map g.trolley[data-number="7"]');
-      return g && /phase-(paid|to_pickup|ready_for_pickup|released|free)/.test(g.getAttribute('class'));
-    }, null, { timeout: 30_000 });
-    const r = await rest('GET', '/api/v1/trolleys/7', creds.cashier);
-    check(r.status === 200 && ['paid', 'to_pickup', 'ready_for_pickup', 'released', null].includes(r.body.phase),
-      `trip moved on after payment: ${r.text}`);
-    log('trolley 7 moved on:', r.body.phase);
-    await page.click('#bill-dialog .bill-actions .primary');
-    await page.waitForTimeout(500);
-    await page.screenshot({ path: join(shots, 'dashboard.png') });
-  } else {
-    notes.push('payment and call not checked: the tills routes are not served');
-    await page.screenshot({ path: join(shots, 'bill.png') });
-    await page.click('#bill-dialog [data-close]');
-  }
+  // 7. Take cash; the change shows; the trip moves on.
+  const total = Number(await attr(page, '#bill-dialog [data-total]', 'data-total'));
+  await click(page, '#bill-dialog [data-action="pay"]');
+  await page.waitForSelector('#confirm-dialog[open]');
+  await click(page, '#pay-cash');
+  const tendered = Math.ceil((total + 1) / 1000) * 1000; // the next 10.00 above
+  await fill(page, '#tendered', (tendered / 100).toFixed(2));
+  const change = await text(page, '#change');
+  check(change.includes(((tendered - total) / 100).toFixed(2)), `change shown before paying: ${change}`);
+  await click(page, '#confirm-ok');
+  await page.waitForSelector('#bill-dialog .receipt [data-change]');
+  const shown = Number(await attr(page, '#bill-dialog [data-change]', 'data-change'));
+  check(shown === tendered - total, `receipt change ${shown} = ${tendered} − ${total}`);
+  log('paid cash', total, 'tendered', tendered, 'change', shown);
+  await page.waitForFunction(() => {
+    const g = document.querySelector('#map g.trolley[data-number="7"]');
+    return g && /phase-(paid|to_pickup|ready_for_pickup|released|free)/.test(g.getAttribute('class'));
+  }, { polling: POLL, timeout: 30_000 });
+  const r = await rest('GET', '/api/v1/trolleys/7', creds.cashier);
+  check(r.status === 200 && ['paid', 'to_pickup', 'ready_for_pickup', 'released', null].includes(r.body.phase),
+    `trip moved on after payment: ${r.text}`);
+  log('trolley 7 moved on:', r.body.phase);
+  await click(page, '#bill-dialog .bill-actions .primary');
+  await sleep(500);
+  await snap(page, 'dashboard');
 
   // 8. A server restart: both pages say they are offline, then come back by themselves.
-  if (live.dashboardWs && process.env.TILLWAY_BROWSER_HARNESS === '1') {
+  if (process.env.TILLWAY_BROWSER_HARNESS === '1') {
     await ask('STOP', 'stopped');
-    await page.waitForSelector('#offline:not([hidden])', { timeout: 30_000 });
-    if (live.displayWs) await board.waitForSelector('#offline:not([hidden])', { timeout: 30_000 });
+    await visible(page, '#offline', 30_000);
+    await visible(board, '#offline', 30_000);
     log('server down: both pages show that they are offline');
     await ask('START', 'started');
     await page.waitForSelector('#conn.conn-online', { timeout: 60_000 });
-    check(await page.locator('#offline[hidden]').count() === 1, 'the offline banner is gone');
-    if (live.displayWs) await board.waitForSelector('#offline', { state: 'hidden', timeout: 60_000 });
-    await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, null, { timeout: 30_000 });
+    check(await count(page, '#offline[hidden]') === 1, 'the offline banner is gone');
+    await gone(board, '#offline', 60_000);
+    await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, { polling: POLL, timeout: 30_000 });
     log('server back: both pages reconnected by themselves');
   } else {
-    notes.push('restart not checked: no dashboard WebSocket, or not run by tests/browser.rs');
+    notes.push('restart not checked: not run by tests/browser.rs');
   }
 
-  // Without the tills' routes the screenshots are taken at the end.
-  if (!live.displayWs || !(live.payments && (live.dashboardWs || live.trolleys))) {
-    await page.screenshot({ path: join(shots, 'dashboard.png') });
-    await board.screenshot({ path: join(shots, 'board.png') });
-  }
-  // 9. Log out: the page returns to the sign-in form and the session is dead at once.
-  if (creds.cashier_login) {
-    await page.click('#logout');
-    await page.waitForSelector('#login-form', { state: 'visible' });
-    const after = await page.evaluate(async () => (await fetch('/api/v1/sessions/current', { credentials: 'same-origin' })).status);
-    check(after === 401, `the session is over after logging out: ${after}`);
-    log('logged out');
-  }
+  // 9. A tablet, on a trolley that waits in a queue.
+  const tills = await rest('GET', '/api/v1/tills', creds.cashier);
+  check(tills.status === 200 && tills.body.length >= 2, `the tills: ${tills.status} ${tills.text}`);
+  await tablet(browser, tills.body.length, 12);
+
+  // 10. Log out: the page returns to the sign-in form and the session is dead at once.
+  lastPage = page;
+  await page.bringToFront();
+  await click(page, '#logout');
+  await visible(page, '#login-form');
+  const after = await page.evaluate(async () => (await fetch('/api/v1/sessions/current', { credentials: 'same-origin' })).status);
+  check(after === 401, `the session is over after logging out: ${after}`);
+  log('logged out');
   check(consoleErrors.length === 0, `no uncaught script errors: ${consoleErrors.join(' | ')}`);
   log('checked out also:', others.map((o) => `trolley → till ${o.trip.till}`).join(', '));
 } catch (e) {
   failed = true;
   console.error(e && e.stack ? e.stack : String(e));
+  if (lastPage) await lastPage.screenshot({ path: join(shots, `failure-${which}.png`) }).catch(() => {});
 } finally {
   await browser.close();
 }
 for (const n of notes) console.log('note:', n);
 stdinLines.return && (await stdinLines.return());
-console.log(failed ? 'browser test FAILED' : 'browser test passed');
+console.log(failed ? `browser test FAILED in ${which}` : `browser test passed in ${which}`);
 process.exit(failed ? 1 : 0);
