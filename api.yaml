@@ -851,10 +851,10 @@ paths:
       tags: [live]
       summary: The cashier dashboard's live store (WebSocket; cashier session, admin or cashier token).
       description: |
-        First a `snapshot` (every trolley, till and bill with something on it), then the fleet's
-        events — `waypoint` (with the pose), `path` (the planned route ahead, on every new goal),
-        `phase`, `queue`, `alert`, `call`, `map` — and `bill` changes. A client that lags gets a
-        fresh `snapshot` instead of the events it missed, never a disconnect (only a client that
+        First a `snapshot` (every trolley, till and bill with something on it, and every active
+        alert), then the fleet's events — `waypoint` (with the pose), `path` (the planned route
+        ahead, on every new goal), `phase`, `queue`, `alert`, `call`, `map` — and `bill` changes.
+        A client that lags gets a fresh `snapshot` instead of the events it missed, never a disconnect (only a client that
         stops reading altogether is dropped, after a 10 s write timeout). The dashboard sends
         nothing but pings and pongs; anything else is answered with an `error`. Same limits,
         keepalive and close codes as the trolley socket; a browser `Origin` must be this server.
@@ -872,6 +872,8 @@ paths:
               - { id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4] }
             bills:
               - { trolley: 4, state: submitted, total_minor: 2397, item_count: 14 }
+            alerts:
+              - { trolley: 9, kind: bill_long, since_ms: 1765629000123 }
         - direction: server
           schema: { $ref: "#/components/schemas/WsFleetWaypoint" }
           example: { type: waypoint, trolley: 4, seq: 12, t_ms: 1200, t_us: 1765629000123456, x: 10.5, y: 3.2, speed_mps: 1.0, mode: moving, pose: { x: 10.4, y: 3.1, heading_rad: 1.57, speed_mps: 1.0 } }
@@ -1857,7 +1859,7 @@ components:
     WsSnapshot:
       type: object
       additionalProperties: false
-      required: [type, map_version, trolleys, tills, bills]
+      required: [type, map_version, trolleys, tills, bills, alerts]
       properties:
         type: { const: snapshot }
         map_version: { type: integer, minimum: 0 }
@@ -1874,6 +1876,20 @@ components:
               state: { $ref: "#/components/schemas/BillState" }
               total_minor: { type: integer, minimum: 0 }
               item_count: { type: integer, minimum: 0 }
+        alerts:
+          description: Every alert active now (see `AlertKind` for when each ends), oldest first.
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [trolley, kind, since_ms]
+            properties:
+              trolley: { type: integer, minimum: 0 }
+              kind: { $ref: "#/components/schemas/AlertKind" }
+              since_ms:
+                description: For `bill_long` when the trolley reached its till, else when the alert was raised [ms since the Unix epoch].
+                type: integer
+                minimum: 0
     WsFleetWaypoint:
       type: object
       additionalProperties: false
@@ -1926,7 +1942,16 @@ components:
       properties:
         type: { const: alert }
         trolley: { type: integer, minimum: 0 }
-        kind: { enum: [stale_pose, pose_recovered, unreachable, help] }
+        kind: { $ref: "#/components/schemas/AlertKind" }
+    AlertKind:
+      description: |
+        Why an alert was raised: `stale_pose` (no fresh position from the trolley's device; it
+        was told to stop), `pose_recovered` (positions again: ends `stale_pose`), `unreachable`
+        (the planner finds no route to the trolley's goal), `help` (the customer pressed help),
+        `bill_long` (the trolley has stood at its till longer than `TILLWAY_BILL_LONG_MS`,
+        default 5 min). An alert holds until: `pose_recovered` for `stale_pose`; the trolley
+        leaving `at_till` for `bill_long`; the trolley's next phase for `unreachable` and `help`.
+      enum: [stale_pose, pose_recovered, unreachable, help, bill_long]
     WsCall:
       type: object
       additionalProperties: false

@@ -99,6 +99,7 @@ impl Application {
             db.clone(),
             bills.clone(),
             config.pose_save,
+            config.bill_long,
             shutdown.clone(),
             tasks.clone(),
         )

@@ -88,6 +88,9 @@ pub struct Config {
     /// `TILLWAY_POSE_SAVE_MS`: how often moved trolleys' poses are saved for a restart
     /// (default 1000).
     pub pose_save: Duration,
+    /// A trolley at its till longer than this raises a `bill_long` alert
+    /// (`TILLWAY_BILL_LONG_MS`, wall time).
+    pub bill_long: Duration,
 }
 
 /// Logins, origins and abuse limits.
@@ -241,6 +244,7 @@ impl Config {
             audit_rules,
             sim: sim_config(&get)?,
             pose_save: Duration::from_millis(parse(&get, "TILLWAY_POSE_SAVE_MS", 1_000)?),
+            bill_long: Duration::from_millis(parse(&get, "TILLWAY_BILL_LONG_MS", 300_000)?),
         };
         positive("TILLWAY_WS_MAX_MESSAGE_BYTES", cfg.ws.max_message_bytes)?;
         positive("TILLWAY_WS_MESSAGES_PER_S", cfg.ws.messages_per_s as usize)?;
@@ -255,6 +259,7 @@ impl Config {
         positive("TILLWAY_BODY_LIMIT_BYTES", cfg.body_limit_bytes)?;
         positive("TILLWAY_IMPORT_LIMIT_BYTES", cfg.import_limit_bytes)?;
         positive("TILLWAY_POSE_SAVE_MS", cfg.pose_save.as_millis() as usize)?;
+        positive("TILLWAY_BILL_LONG_MS", cfg.bill_long.as_millis() as usize)?;
         Ok(cfg)
     }
 
@@ -465,6 +470,19 @@ mod tests {
             with(&[("TILLWAY_SIM_SHOPPERS", "many")]).err().unwrap().key,
             "TILLWAY_SIM_SHOPPERS"
         );
+    }
+
+    #[test]
+    fn issue_5_bill_long_defaults_to_five_minutes() {
+        assert_eq!(with(&[]).unwrap().bill_long, Duration::from_secs(300));
+        let c = with(&[("TILLWAY_BILL_LONG_MS", "1500")]).unwrap();
+        assert_eq!(c.bill_long, Duration::from_millis(1_500));
+        for bad in ["0", "soon", "-1"] {
+            assert_eq!(
+                with(&[("TILLWAY_BILL_LONG_MS", bad)]).err().unwrap().key,
+                "TILLWAY_BILL_LONG_MS"
+            );
+        }
     }
 
     #[test]

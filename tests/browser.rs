@@ -191,6 +191,9 @@ impl Server {
         // The page takes the payments: no simulated cashier or shoppers in the way.
         env.insert("TILLWAY_SIM_CASHIER", "0".into());
         env.insert("TILLWAY_SIM_SHOPPERS", "0".into());
+        // Trolleys 12 and 4 wait at their tills for the rest of the script: the server raises
+        // `bill_long` for them, which the tablet's freshly opened dashboard must show.
+        env.insert("TILLWAY_BILL_LONG_MS", "3000".into());
         let cfg = Config::from_lookup(|k| env.get(k).cloned()).expect("test config");
         let creds = cfg.credentials_path();
         let app = tokio::time::timeout(Duration::from_secs(60), Application::build(cfg))

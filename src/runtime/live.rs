@@ -39,6 +39,7 @@ use crate::db::trips::DbTripStore;
 use crate::domain::bill::BillEvent;
 use crate::domain::trip::TripPhase;
 use crate::error::ApiError;
+use crate::runtime::alerts::{self, Alerts};
 use crate::runtime::bills::Bills;
 use crate::runtime::devices::Devices;
 use crate::runtime::fleet::{Fleet, FleetConfig, FleetError, FleetEvent, Pose};
@@ -48,6 +49,8 @@ use crate::runtime::map::{CurrentMap, StoreMapHandle};
 #[derive(Clone)]
 pub struct Live {
     fleet: Arc<OnceCell<Fleet>>,
+    /// The active alerts, watched from the fleet's events once it runs.
+    alerts: Alerts,
 }
 
 impl std::fmt::Debug for Live {
@@ -61,7 +64,8 @@ impl std::fmt::Debug for Live {
 impl Live {
     /// Starts the fleet now if a map exists, else as soon as one is stored; then follows the
     /// map's new versions until `shutdown`. Trolleys are those `devices` knows; trips and
-    /// queues are saved to and restored from `db`, and reconciled with `bills`.
+    /// queues are saved to and restored from `db`, and reconciled with `bills`. A trolley at
+    /// its till longer than `bill_long` raises a `bill_long` alert (see `runtime::alerts`).
     #[allow(clippy::too_many_arguments)]
     pub async fn start(
         cfg: FleetConfig,
@@ -70,11 +74,13 @@ impl Live {
         db: Db,
         bills: Bills,
         pose_save: Duration,
+        bill_long: Duration,
         shutdown: CancellationToken,
         tasks: TaskTracker,
     ) -> anyhow::Result<Self> {
         let live = Live {
             fleet: Arc::new(OnceCell::new()),
+            alerts: Alerts::default(),
         };
         let mut versions = map.subscribe();
         let starter = Starter {
@@ -83,6 +89,8 @@ impl Live {
             db,
             bills,
             pose_save,
+            bill_long,
+            alerts: live.alerts.clone(),
             shutdown: shutdown.clone(),
             tasks: tasks.clone(),
         };
@@ -137,6 +145,11 @@ impl Live {
         })
     }
 
+    /// The alerts active now (none before the fleet runs).
+    pub fn alerts(&self) -> &Alerts {
+        &self.alerts
+    }
+
     /// The running fleet, if any (for code that can simply skip it).
     pub fn get(&self) -> Option<&Fleet> {
         self.fleet.get()
@@ -162,6 +175,8 @@ struct Starter {
     db: Db,
     bills: Bills,
     pose_save: Duration,
+    bill_long: Duration,
+    alerts: Alerts,
     shutdown: CancellationToken,
     tasks: TaskTracker,
 }
@@ -211,6 +226,12 @@ impl Starter {
             fleet.clone(),
             self.db.clone(),
             self.pose_save,
+            self.shutdown.clone(),
+        ));
+        self.tasks.spawn(alerts::watch(
+            fleet.clone(),
+            self.alerts.clone(),
+            self.bill_long,
             self.shutdown.clone(),
         ));
         self.tasks.spawn(bills_follow(

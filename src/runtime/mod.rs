@@ -4,6 +4,7 @@
 //!
 //! tokio only (no axum): the HTTP layer calls in here; nothing here knows about requests.
 
+pub mod alerts;
 pub mod audit;
 pub mod bills;
 pub mod catalogue;

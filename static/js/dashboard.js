@@ -10,7 +10,6 @@ import { liveSocket } from './socket.js';
 import { StoreMapView } from './map.js';
 import { money, parseMoney, duration, phaseLabel, el } from './format.js';
 
-const BILL_LONG_MS = 5 * 60 * 1000; // a bill at the till this long raises an alert
 const TILLS_REFRESH_MS = 5000;
 const PEOPLE_REFRESH_MS = 1000;
 const $ = (id) => document.getElementById(id);
@@ -25,10 +24,10 @@ const state = {
   tills: new Map(),
   estimates: new Map(), // trolley → estimated_wait_ms (REST)
   bills: new Map(), // trolley → {state,total_minor,item_count}
-  atTillSince: new Map(), // trolley → ms when first seen with its bill at the till
+  atTillSince: new Map(), // trolley → ms when first seen with its bill at the till (for text)
   audits: new Map(),
   auditLoading: new Set(),
-  alerts: new Map(),
+  alerts: new Map(), // `${kind}:${trolley}` → { kind, trolley, since }: the server decides them
   called: new Map(), // trolley → ms of its last call
   selected: null,
   socket: null,
@@ -263,12 +262,16 @@ function onEvent(msg) {
       state.mapView.layers.trolleys.replaceChildren();
       state.mapView.layers.paths.replaceChildren();
       state.mapView.trolleys.clear();
-      for (const t of msg.trolleys || []) {
-        upsertTrolley(t);
-        if (t.stopped) addAlert('stale_pose', t.number);
-      }
+      for (const t of msg.trolleys || []) upsertTrolley(t);
+      // The server's list of active alerts replaces ours (a reload or a resync sees the same).
+      state.alerts.clear();
+      for (const a of msg.alerts || []) addAlert(a.kind, a.trolley, a.since_ms);
       state.tills.clear();
-      for (const t of msg.tills || []) state.tills.set(t.id, t);
+      for (const t of msg.tills || []) {
+        state.tills.set(t.id, t);
+        // A dashboard opened later gets no phase or queue event for a trolley already in line.
+        for (const n of [...t.queue, t.serving].filter((x) => x != null)) ensureAudit(n);
+      }
       for (const b of msg.bills || []) setBill(b);
       if (msg.people) state.mapView.setPeople(msg.people);
       break;
@@ -288,11 +291,18 @@ function onEvent(msg) {
       return;
     }
     case 'phase': {
+      const before = state.trolleys.get(msg.trolley)?.phase;
       const t = upsertTrolley({
         number: msg.trolley, phase: msg.phase, till: msg.till,
         queue_position: msg.queue_position, slot: msg.slot,
       });
       if (t.phase === 'queued' || t.phase === 'to_queue' || t.phase === 'to_till' || t.phase === 'at_till') ensureAudit(t.number);
+      // When alerts end, by the server's rules (api.yaml, AlertKind).
+      if (t.phase !== before) {
+        removeAlert('unreachable', t.number);
+        removeAlert('help', t.number);
+      }
+      if (t.phase !== 'at_till') removeAlert('bill_long', t.number);
       if (state.selected === t.number) refreshBillDialog();
       break;
     }
@@ -302,6 +312,7 @@ function onEvent(msg) {
       break;
     case 'alert':
       if (msg.kind === 'pose_recovered') removeAlert('stale_pose', msg.trolley);
+      else if (msg.kind === 'bill_long') addAlert('bill_long', msg.trolley, state.atTillSince.get(msg.trolley));
       else addAlert(msg.kind, msg.trolley);
       break;
     case 'call':
@@ -363,9 +374,9 @@ const ALERT_TEXT = {
   bill_long: (n, since) => `Trolley ${n}: bill open at the till for ${duration(Date.now() - since)}`,
 };
 
-function addAlert(kind, trolley, since = Date.now()) {
+function addAlert(kind, trolley, since) {
   const key = `${kind}:${trolley}`;
-  if (!state.alerts.has(key)) state.alerts.set(key, { kind, trolley, since });
+  if (!state.alerts.has(key)) state.alerts.set(key, { kind, trolley, since: since ?? Date.now() });
   scheduleRender();
 }
 
@@ -373,10 +384,8 @@ function removeAlert(kind, trolley) {
   if (state.alerts.delete(`${kind}:${trolley}`)) scheduleRender();
 }
 
+// The alerts' durations ("bill open at the till for 6 min") grow.
 setInterval(() => {
-  for (const [n, since] of state.atTillSince) {
-    if (Date.now() - since > BILL_LONG_MS) addAlert('bill_long', n, since);
-  }
   if (state.alerts.size) scheduleRender();
 }, 15000);
 

@@ -4,6 +4,7 @@
 
 mod helpers;
 
+mod alerts;
 mod bills;
 mod cashier;
 mod codes;

@@ -8,9 +8,10 @@
 // the demo trolleys; checkouts made through the scanner REST route appear on the till panels; a
 // cashier void from the page; the trolley reaches its till; calling it shows on the board;
 // paying cash from the page shows the change and moves the trip on; a server restart; then the
-// dashboard on a tablet (landscape and portrait, touch): no horizontal overflow, every till panel
-// and the map reachable, a tap opens a bill whose buttons are touch-sized, a one-finger drag pans
-// and a pinch and the buttons zoom the map. Screenshots go to the screenshot dir (Chromium's
+// dashboard on a tablet (landscape and portrait, touch), opened later: the audit flags and the
+// server's bill_long alert are there; no horizontal overflow, every till panel and the map
+// reachable, a tap opens a bill whose buttons are touch-sized, a one-finger drag pans and a
+// pinch and the buttons zoom the map. Screenshots go to the screenshot dir (Chromium's
 // under the names the README shows, Firefox's with a `-firefox` suffix). Exit code 0 only if
 // every step passed.
 //
@@ -184,6 +185,13 @@ async function tablet(browser, tills, n) {
     await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, { polling: POLL, timeout: 30_000 });
     await page.waitForFunction((k) => document.querySelectorAll('.till-panel').length === k, { polling: POLL, timeout: 30_000 }, tills);
     const where = `${name} ${width}×${height}`;
+    // Opened after the fact, it still shows what the server knows: the audit flags of the
+    // trolleys in line, and the alert of a bill left open at the till for long.
+    await page.waitForFunction(() => document.querySelectorAll('.till-panel .flag').length >= 2
+      && !document.querySelector('.till-panel .flag-unknown'), { polling: POLL, timeout: 30_000 });
+    await page.waitForFunction((k) => [...document.querySelectorAll('#alerts .alert-bill_long')]
+      .some((e) => e.textContent.includes(`Trolley ${k}: bill open at the till`)), { polling: POLL, timeout: 30_000 }, n);
+    log(`${where}: a dashboard opened later shows the audit flags and the bill_long alert of trolley ${n}`);
 
     // Nothing sticks out sideways: the page never scrolls horizontally.
     const overflow = await page.evaluate(() => ({

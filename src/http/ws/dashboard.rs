@@ -1,7 +1,7 @@
 //! `GET /api/v1/dashboard/ws`: the cashier dashboard (a cashier session, or an admin or cashier
 //! token).
 //!
-//! First a `snapshot` (every trolley, till and bill now), then the fleet's events as they are
+//! First a `snapshot` (every trolley, till, bill and active alert now), then the fleet's events as they are
 //! (`waypoint`, `path`, `phase`, `queue`, `alert`, `call`, `map`) and the bill writer's `bill`
 //! events. Both streams are subscribed to before the snapshot is taken, so nothing falls in
 //! between. A client that lags behind either stream gets a fresh `snapshot` instead of what it
@@ -21,6 +21,7 @@ use crate::domain::bill::BillState;
 use crate::domain::money::Minor;
 use crate::error::ApiError;
 use crate::http::auth::{Allowed, Roles};
+use crate::runtime::alerts::ActiveAlert;
 use crate::runtime::devices::Role;
 use crate::runtime::events::Event;
 use crate::runtime::fleet::{Fleet, FleetEvent, TillView, TrolleyView};
@@ -91,6 +92,8 @@ pub struct Snapshot {
     pub tills: Vec<TillView>,
     /// Every trolley's bill with something on it.
     pub bills: Vec<BillSummary>,
+    /// Every alert active now, oldest first (see `runtime::alerts`).
+    pub alerts: Vec<ActiveAlert>,
 }
 
 /// Everything now. The bills come from the bill writer's memory, one question per trolley, all
@@ -119,6 +122,7 @@ pub async fn snapshot(st: &AppState, fleet: &Fleet) -> Option<Snapshot> {
         trolleys: fleet_now.trolleys,
         tills: fleet_now.tills,
         bills,
+        alerts: st.live.alerts().active(),
     })
 }
 

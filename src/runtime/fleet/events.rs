@@ -86,6 +86,9 @@ pub enum AlertKind {
     Unreachable,
     /// The customer pressed the trolley's help button.
     Help,
+    /// The trolley has stood at its till longer than `TILLWAY_BILL_LONG_MS` (raised by
+    /// `runtime::alerts`, not by the trolley's task).
+    BillLong,
 }
 
 /// An event of one trolley, sent to it alone (its feed). JSON tagged by `type`.

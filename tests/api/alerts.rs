@@ -1,0 +1,227 @@
+//! Issue 5's "a bill left open for long", decided by the server: a trolley standing at its till
+//! longer than `TILLWAY_BILL_LONG_MS` raises a `bill_long` alert on every open dashboard, a
+//! dashboard opened later finds it in its snapshot, and it ends when the trolley is paid.
+//! Every dashboard message is checked against its schema in api.yaml.
+
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use futures::StreamExt as _;
+use serde_json::{Value, json};
+use tillway::domain::demo;
+use tokio::net::TcpStream;
+use tokio::time::{Instant, timeout};
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+use crate::helpers::{Engine, TestApp, contract};
+
+const ROUTE: &str = "/api/v1/dashboard/ws";
+/// A trolley crossing the store and a busy 2-core machine: generous, never a timing assert.
+const WAIT: Duration = Duration::from_secs(60);
+/// The limit under test [ms]: short, so the test is quick; long enough to tell "at once" from
+/// "after the limit".
+const BILL_LONG_MS: u64 = 1_500;
+const SETTINGS: &[(&str, &str)] = &[
+    ("TILLWAY_SIM_SPEED", "10"),
+    ("TILLWAY_TICK_MS", "50"),
+    ("TILLWAY_BILL_LONG_MS", "1500"),
+];
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_5_bill_long_is_raised_by_the_server_sqlite() {
+    let app = TestApp::spawn_with(Engine::Sqlite, SETTINGS).await;
+    bill_long_is_raised_by_the_server(app.expect("sqlite always runs")).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_5_bill_long_is_raised_by_the_server_postgres() {
+    if let Some(app) = TestApp::spawn_with(Engine::Postgres, SETTINGS).await {
+        bill_long_is_raised_by_the_server(app).await;
+    }
+}
+
+/// A dashboard socket whose every message is checked against api.yaml.
+struct Dash(WebSocketStream<MaybeTlsStream<TcpStream>>);
+
+impl Dash {
+    async fn connect(app: &TestApp) -> (Dash, Value) {
+        let mut req = format!("ws://{}{ROUTE}", app.addr)
+            .into_client_request()
+            .unwrap();
+        req.headers_mut().insert(
+            "authorization",
+            format!("Bearer {}", app.cashier()).parse().unwrap(),
+        );
+        let (ws, _) = timeout(WAIT, tokio_tungstenite::connect_async(req))
+            .await
+            .expect("connect in time")
+            .expect("the dashboard upgrade");
+        let mut d = Dash(ws);
+        let snap = d.next().await;
+        assert_eq!(snap["type"], "snapshot", "{snap}");
+        (d, snap)
+    }
+
+    async fn next(&mut self) -> Value {
+        loop {
+            let m = timeout(WAIT, self.0.next())
+                .await
+                .expect("a dashboard message in time")
+                .expect("the socket is open")
+                .expect("a frame");
+            match m {
+                Message::Text(t) => {
+                    let v: Value = serde_json::from_str(&t).expect("JSON");
+                    check(&v);
+                    return v;
+                }
+                Message::Ping(_) | Message::Pong(_) | Message::Frame(_) => {}
+                other => panic!("unexpected frame {other:?}"),
+            }
+        }
+    }
+
+    /// The next message for which `want` holds (others skipped), within [`WAIT`].
+    async fn until(&mut self, what: &str, want: impl Fn(&Value) -> bool) -> Value {
+        let deadline = Instant::now() + WAIT;
+        loop {
+            assert!(Instant::now() < deadline, "no {what} within {WAIT:?}");
+            let m = self.next().await;
+            if want(&m) {
+                return m;
+            }
+        }
+    }
+}
+
+/// Panics unless `msg` is a documented dashboard message matching its schema.
+fn check(msg: &Value) {
+    let messages = contract().doc["paths"][ROUTE]["get"]["x-websocket-messages"]
+        .as_array()
+        .expect("documented messages");
+    let i = messages
+        .iter()
+        .position(|m| m["direction"] == "server" && m["example"]["type"] == msg["type"])
+        .unwrap_or_else(|| panic!("an undocumented dashboard message: {msg}"));
+    let pointer = format!("#/paths/~1api~1v1~1dashboard~1ws/get/x-websocket-messages/{i}/schema");
+    let errors = contract().errors_at(&pointer, msg);
+    assert!(errors.is_empty(), "{msg} breaks its schema: {errors:?}");
+}
+
+fn bill_long_of(alerts: &Value, n: i64) -> Option<&Value> {
+    alerts
+        .as_array()
+        .expect("an alerts array")
+        .iter()
+        .find(|a| a["trolley"] == n && a["kind"] == "bill_long")
+}
+
+fn now_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_millis() as u64
+}
+
+async fn bill_long_is_raised_by_the_server(app: TestApp) {
+    let n: i64 = 3;
+    let started_ms = now_ms();
+    let (mut a, snap) = Dash::connect(&app).await;
+    assert_eq!(snap["alerts"], json!([]), "no alert at the start");
+
+    let p = demo::catalogue()
+        .into_iter()
+        .find(|p| p.name == "Bananas")
+        .expect("demo bananas");
+    let code = demo::code_to_scan(&p, &demo::label_layouts(), 1180).unwrap();
+    let r = app
+        .post(
+            &format!("/api/v1/trolleys/{n}/bill/scans"),
+            &app.scanner(n),
+            json!({"scan_id": "alerts-1", "code": code.short_form()}),
+        )
+        .await;
+    assert_eq!(r.status, 201, "{}", r.text);
+    let r = app
+        .post(
+            &format!("/api/v1/trolleys/{n}/checkout"),
+            &app.cashier(),
+            json!({}),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let till = r.body["trip"]["till"].as_u64().unwrap();
+    let total = r.body["total_minor"].as_i64().unwrap();
+
+    // Nothing is raised while the trolley drives to its till.
+    let arrived = a
+        .until("trolley 3 at its till", |m| {
+            assert!(
+                !(m["type"] == "alert" && m["kind"] == "bill_long"),
+                "bill_long before the trolley reached its till: {m}"
+            );
+            m["type"] == "phase" && m["trolley"] == n && m["phase"] == "at_till"
+        })
+        .await;
+    let at_till = Instant::now();
+    assert_eq!(arrived["till"], till);
+
+    // The alert comes after the limit, not at once, and only for this trolley.
+    let alert = a.until("a bill_long alert", |m| m["type"] == "alert").await;
+    assert_eq!(
+        alert,
+        json!({"type": "alert", "trolley": n, "kind": "bill_long"})
+    );
+    // The server's clock started before our copy of the phase event arrived: allow that much.
+    let waited = at_till.elapsed();
+    assert!(
+        waited >= Duration::from_millis(BILL_LONG_MS - 500),
+        "bill_long after {waited:?}, the limit is {BILL_LONG_MS} ms"
+    );
+
+    // A dashboard opened now finds it in its snapshot, since the trolley's arrival.
+    let (mut b, snap) = Dash::connect(&app).await;
+    let found = bill_long_of(&snap["alerts"], n)
+        .unwrap_or_else(|| panic!("no bill_long in a later snapshot: {}", snap["alerts"]));
+    let since = found["since_ms"].as_u64().unwrap();
+    assert!(
+        (started_ms..=now_ms() - BILL_LONG_MS + 500).contains(&since),
+        "since_ms {since}: after the test started ({started_ms}), the limit before now"
+    );
+    assert_eq!(snap["alerts"].as_array().unwrap().len(), 1, "{snap}");
+
+    // Raised once per stay: a second dashboard gets no repeat while the trolley still waits.
+    tokio::time::sleep(Duration::from_millis(2 * BILL_LONG_MS)).await;
+
+    // Paid: the trolley leaves its till and the alert is over, for dashboards opened later too.
+    let r = app
+        .post(
+            &format!("/api/v1/tills/{till}/payments"),
+            &app.cashier(),
+            json!({"trolley": n, "method": "card", "amount_minor": total, "payment_id": "alerts-pay"}),
+        )
+        .await;
+    assert_eq!(r.status, 201, "{}", r.text);
+    b.until("trolley 3 leaving its till", |m| {
+        assert!(
+            !(m["type"] == "alert" && m["trolley"] == n),
+            "a repeated alert for trolley {n}: {m}"
+        );
+        m["type"] == "phase" && m["trolley"] == n && m["phase"] != "at_till"
+    })
+    .await;
+    let deadline = Instant::now() + WAIT;
+    loop {
+        let (_c, snap) = Dash::connect(&app).await;
+        if bill_long_of(&snap["alerts"], n).is_none() {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "bill_long still active after payment: {}",
+            snap["alerts"]
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
