@@ -6,6 +6,7 @@
 
 const NS = 'http://www.w3.org/2000/svg';
 const MOVING = new Set(['to_queue', 'queued', 'to_till', 'to_pickup', 'released']);
+const FAR_PX_PER_M = 16; // below this a trolley's number (0.54 m type) is under 9 px
 
 function svg(tag, attrs = {}, text) {
   const e = document.createElementNS(NS, tag);
@@ -31,11 +32,14 @@ export class StoreMapView {
     this.root = svg('svg', { class: 'store-map', role: 'img', 'aria-label': 'Store map' });
     container.replaceChildren(this.root);
     this.layers = {};
-    for (const name of ['floor', 'fixtures', 'places', 'paths', 'people', 'trolleys']) {
+    // Labels last: on top of the trolleys parked around them, always readable.
+    for (const name of ['floor', 'fixtures', 'places', 'paths', 'people', 'trolleys', 'labels']) {
       this.layers[name] = svg('g', { class: `layer-${name}` });
       this.root.append(this.layers[name]);
     }
     this.installPanZoom();
+    // Also when the map first gets its size (it is drawn while the page is still hidden).
+    new ResizeObserver(() => this.applyView()).observe(this.root);
   }
 
   p(x, y) {
@@ -53,7 +57,7 @@ export class StoreMapView {
     this.home = [x0 - 1, 0 - 1, x1 - x0 + 2, y1 - y0 + 2];
     this.view = [...this.home];
     this.applyView();
-    const { floor, fixtures, places } = this.layers;
+    const { floor, fixtures, places, labels } = this.layers;
     floor.replaceChildren(svg('rect', {
       class: 'floor', x: x0, y: this.ymax - y1, width: x1 - x0, height: y1 - y0, rx: 0.4,
     }));
@@ -69,6 +73,7 @@ export class StoreMapView {
       }
     }
     places.replaceChildren();
+    labels.replaceChildren();
     for (const [i, t] of map.tills.entries()) {
       if (t.queue_slots.length) {
         places.append(svg('polyline', { class: 'lane', points: this.points([t.stop, ...t.queue_slots]) }));
@@ -79,13 +84,13 @@ export class StoreMapView {
       }
       const [sx, sy] = this.p(t.stop[0], t.stop[1]);
       places.append(svg('rect', { class: 'till-stop', x: sx - 0.5, y: sy - 0.5, width: 1, height: 1, rx: 0.2 }));
-      places.append(svg('text', { class: 'map-label', x: sx, y: sy - 1.1, 'data-till': i + 1 }, t.name));
+      labels.append(svg('text', { class: 'map-label', x: sx, y: sy - 1.1, 'data-till': i + 1 }, t.name));
     }
     const names = { pickup_bay: 'Pickup', trolley_bay: 'Trolley bay', rest_area: 'Rest area' };
     for (const pl of map.places) {
       const [cx, cy] = this.p(pl.center[0], pl.center[1]);
       places.append(svg('circle', { class: `place place-${pl.kind}`, cx, cy, r: pl.radius_m }));
-      places.append(svg('text', { class: 'map-label', x: cx, y: cy + 0.3 }, names[pl.kind] || pl.id));
+      labels.append(svg('text', { class: 'map-label', x: cx, y: cy + 0.3, 'data-place': pl.kind }, names[pl.kind] || pl.id));
     }
   }
 
@@ -161,7 +166,14 @@ export class StoreMapView {
 
   // ---- pan and zoom (viewBox) ----
   applyView() {
+    if (!this.view) return;
     this.root.setAttribute('viewBox', this.view.map((v) => v.toFixed(3)).join(' '));
+    // Far out (the whole store on a small screen) a trolley is a few pixels wide and the free
+    // ones parked side by side at the bay run together over its label: draw those smaller and
+    // without their unreadable numbers; zoom in to read them.
+    const r = this.root.getBoundingClientRect();
+    const pxPerM = Math.min(r.width / this.view[2], r.height / this.view[3]);
+    this.root.classList.toggle('far', pxPerM > 0 && pxPerM < FAR_PX_PER_M);
   }
 
   zoom(factor, cx, cy) {

@@ -328,6 +328,40 @@ try {
   await page.waitForFunction(() => document.querySelectorAll('#map g.trolley').length >= 20, { polling: POLL, timeout: 30_000 });
   log('map shows', await count(page, '#map g.trolley'), 'trolleys');
 
+  // At whole-store zoom the labels lie on top of the trolleys and the free trolleys parked at
+  // the bay do not run together; zoomed in, their numbers show again.
+  {
+    const far = () => page.evaluate(() => {
+      const svg = document.querySelector('#map svg');
+      const layers = [...svg.children].map((g) => g.getAttribute('class'));
+      const bodies = [...svg.querySelectorAll('.trolley.phase-free .body')].map((b) => b.getBoundingClientRect());
+      let overlaps = 0;
+      for (let i = 0; i < bodies.length; i++) {
+        for (let j = i + 1; j < bodies.length; j++) {
+          const [a, b] = [bodies[i], bodies[j]];
+          const w = Math.min(a.right, b.right) - Math.max(a.left, b.left);
+          const h = Math.min(a.bottom, b.bottom) - Math.max(a.top, b.top);
+          if (w > 0.5 && h > 0.5) overlaps++;
+        }
+      }
+      const numbers = [...svg.querySelectorAll('.trolley.phase-free .number')].filter((t) => t.getClientRects().length && t.getBoundingClientRect().width > 0).length;
+      return {
+        far: svg.classList.contains('far'), layers, free: bodies.length, overlaps, numbers,
+        bayLabel: !!svg.querySelector('.layer-labels .map-label[data-place="trolley_bay"]'),
+      };
+    });
+    const whole = await far();
+    check(whole.far && whole.free >= 10 && whole.overlaps === 0 && whole.numbers === 0,
+      `whole store: ${whole.free} free trolleys drawn small without numbers, none overlapping: ${JSON.stringify(whole)}`);
+    check(whole.layers.at(-1) === 'layer-labels' && whole.layers.at(-2) === 'layer-trolleys' && whole.bayLabel,
+      `the labels (the trolley bay's too) are drawn over the trolleys: ${JSON.stringify(whole)}`);
+    for (let i = 0; i < 3; i++) await click(page, '#zoom-in');
+    const near = await far();
+    check(!near.far && near.numbers > 0, `zoomed in, the free trolleys' numbers show: ${JSON.stringify(near)}`);
+    await click(page, '#zoom-reset');
+    log(`whole store: ${whole.free} free trolleys small, no overlap, labels on top; zoomed in: ${near.numbers} numbers`);
+  }
+
   // People seen by a store camera appear on the map.
   {
     const r = await rest('POST', '/api/v1/obstacles', creds.admin, {
