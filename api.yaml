@@ -757,16 +757,7 @@ paths:
             application/json:
               schema:
                 type: array
-                items:
-                  type: object
-                  additionalProperties: false
-                  required: [x, y, vx, vy, radius_m]
-                  properties:
-                    x: { type: number, description: "East [m]." }
-                    y: { type: number, description: "North [m]." }
-                    vx: { type: number, description: "[m/s]" }
-                    vy: { type: number, description: "[m/s]" }
-                    radius_m: { type: number, minimum: 0 }
+                items: { $ref: "#/components/schemas/Person" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "409": { $ref: "#/components/responses/Conflict" }
@@ -853,7 +844,8 @@ paths:
       description: |
         First a `snapshot` (every trolley, till and bill with something on it, and every active
         alert), then the fleet's events — `waypoint` (with the pose), `path` (the planned route
-        ahead, on every new goal), `phase`, `queue`, `alert`, `call`, `map` — and `bill` changes.
+        ahead, on every new goal), `phase`, `queue`, `alert`, `call`, `map` — `bill` changes, and
+        `people` (sampled every 500 ms, sent when they changed).
         A client that lags gets a fresh `snapshot` instead of the events it missed, never a disconnect (only a client that
         stops reading altogether is dropped, after a 10 s write timeout). The dashboard sends
         nothing but pings and pongs; anything else is answered with an `error`. Same limits,
@@ -898,6 +890,9 @@ paths:
         - direction: server
           schema: { $ref: "#/components/schemas/WsBill" }
           example: { type: bill, trolley: 4, state: open, total_minor: 2397, item_count: 14 }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsPeople" }
+          example: { type: people, people: [{ x: 18.0, y: 20.4, vx: 0.0, vy: 0.3, radius_m: 0.3 }] }
         - direction: server
           schema: { $ref: "#/components/schemas/WsError" }
           example: { type: error, detail: "this socket takes no messages" }
@@ -1952,6 +1947,27 @@ components:
         default 5 min). An alert holds until: `pose_recovered` for `stale_pose`; the trolley
         leaving `at_till` for `bill_long`; the trolley's next phase for `unreachable` and `help`.
       enum: [stale_pose, pose_recovered, unreachable, help, bill_long]
+    Person:
+      description: A person on the floor, as the planners avoid them and the map draws them.
+      type: object
+      additionalProperties: false
+      required: [x, y, vx, vy, radius_m]
+      properties:
+        x: { type: number, description: "East [m]." }
+        y: { type: number, description: "North [m]." }
+        vx: { type: number, description: "[m/s]" }
+        vy: { type: number, description: "[m/s]" }
+        radius_m: { type: number, minimum: 0 }
+    WsPeople:
+      description: |
+        The people on the floor now (what `GET /api/v1/people` answers), sampled every 500 ms
+        and sent when they changed. A `snapshot` means nobody until the next `people`.
+      type: object
+      additionalProperties: false
+      required: [type, people]
+      properties:
+        type: { const: people }
+        people: { type: array, items: { $ref: "#/components/schemas/Person" } }
     WsCall:
       type: object
       additionalProperties: false

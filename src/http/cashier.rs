@@ -20,6 +20,7 @@ use crate::error::ApiError;
 use crate::geometry::Real;
 use crate::runtime::audit::{AuditAnswer, BillLog};
 use crate::runtime::bills::ScanAnswer;
+use crate::runtime::fleet::Fleet;
 use crate::state::AppState;
 
 /// `/api/v1/trolleys/{n}/audit`, `/api/v1/trolleys/{n}/bill/log`,
@@ -78,9 +79,9 @@ async fn log(
     st.audits.log(&st.db, access.trolley).await.map(Json)
 }
 
-/// A person on the floor as the map draws them.
-#[derive(Debug, Serialize)]
-struct Person {
+/// A person on the floor as the map draws them (here and in the dashboard's `people` message).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub(crate) struct Person {
     /// East [m].
     x: Real,
     /// North [m].
@@ -93,24 +94,27 @@ struct Person {
     radius_m: Real,
 }
 
+/// Everybody on the floor now, as the map draws them.
+pub(crate) fn people_now(fleet: &Fleet) -> Vec<Person> {
+    fleet
+        .people()
+        .into_iter()
+        .map(|([x, y], [vx, vy], radius_m)| Person {
+            x,
+            y,
+            vx,
+            vy,
+            radius_m,
+        })
+        .collect()
+}
+
 /// Everybody the store's sensors and simulated shoppers see now (what the planners avoid).
 async fn people(
     State(st): State<AppState>,
     _who: Allowed<Cashiers>,
 ) -> Result<Json<Vec<Person>>, ApiError> {
-    let people = st.live.fleet()?.people();
-    Ok(Json(
-        people
-            .into_iter()
-            .map(|([x, y], [vx, vy], radius_m)| Person {
-                x,
-                y,
-                vx,
-                vy,
-                radius_m,
-            })
-            .collect(),
-    ))
+    Ok(Json(people_now(st.live.fleet()?)))
 }
 
 #[derive(Debug, Deserialize)]

@@ -176,9 +176,9 @@ function stopLive() {
   clearInterval(state.peoplePoll);
 }
 
-/** People on the floor (not on the dashboard stream: they move continuously). */
+/** People on the floor, polled only while the dashboard socket is down (it pushes them). */
 async function refreshPeople() {
-  if (missingRoutes.has('people') || document.hidden) return;
+  if (missingRoutes.has('people') || document.hidden || state.socket?.connected) return;
   try {
     state.mapView.setPeople(await api('GET', '/api/v1/people'));
   } catch (e) {
@@ -273,7 +273,8 @@ function onEvent(msg) {
         for (const n of [...t.queue, t.serving].filter((x) => x != null)) ensureAudit(n);
       }
       for (const b of msg.bills || []) setBill(b);
-      if (msg.people) state.mapView.setPeople(msg.people);
+      // Nobody until the next `people` message (the server sends one when someone is there).
+      state.mapView.setPeople([]);
       break;
     }
     case 'waypoint': {
@@ -329,7 +330,7 @@ function onEvent(msg) {
       if (state.selected === msg.trolley) refreshBillDialog();
       break;
     case 'people':
-      state.mapView.setPeople(msg.people || msg.items);
+      state.mapView.setPeople(msg.people);
       return;
     default:
       return;

@@ -4,11 +4,11 @@
 
 mod helpers;
 
-mod alerts;
 mod bills;
 mod cashier;
 mod codes;
 mod contract;
+mod dashboard;
 mod devices;
 mod health;
 mod live;

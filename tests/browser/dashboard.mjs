@@ -374,7 +374,14 @@ try {
     });
     check(r.status === 202, `people reported: ${r.status} ${r.text}`);
     await page.waitForFunction(() => document.querySelectorAll('#map .person').length >= 3, { polling: POLL, timeout: 15_000 });
-    log('the map shows the people a camera reported');
+    // Pushed over the dashboard socket: no polling of GET /api/v1/people while it is up.
+    const polls = [];
+    const onRequest = (req) => { if (req.url().includes('/api/v1/people')) polls.push(req.url()); };
+    page.on('request', onRequest);
+    await sleep(2500);
+    page.off('request', onRequest);
+    check(polls.length === 0, `the page polled the people while its socket was up: ${polls.length} requests`);
+    log('the map shows the people a camera reported, pushed over the socket');
   }
 
   // 3. Checkouts through the scanner REST route appear on the till panels.

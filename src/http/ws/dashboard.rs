@@ -3,7 +3,10 @@
 //!
 //! First a `snapshot` (every trolley, till, bill and active alert now), then the fleet's events as they are
 //! (`waypoint`, `path`, `phase`, `queue`, `alert`, `call`, `map`) and the bill writer's `bill`
-//! events. Both streams are subscribed to before the snapshot is taken, so nothing falls in
+//! events, and every [`PEOPLE_EVERY`] the people on the floor (`people`) when they changed:
+//! they move continuously, so they are sampled rather than sent per report. Rejected: the page
+//! polling `GET /api/v1/people` every second (one request per second per dashboard, and a
+//! second channel to keep in step; the page still polls while its socket is down). Both streams are subscribed to before the snapshot is taken, so nothing falls in
 //! between. A client that lags behind either stream gets a fresh `snapshot` instead of what it
 //! missed; it is never disconnected for being slow, only for not reading at all (the write
 //! timeout). The dashboard sends nothing but pings and pongs; anything else is answered with an
@@ -21,6 +24,7 @@ use crate::domain::bill::BillState;
 use crate::domain::money::Minor;
 use crate::error::ApiError;
 use crate::http::auth::{Allowed, Roles};
+use crate::http::cashier::{Person, people_now};
 use crate::runtime::alerts::ActiveAlert;
 use crate::runtime::devices::Role;
 use crate::runtime::events::Event;
@@ -65,6 +69,16 @@ pub(crate) async fn upgrade(
             super::run(&st, reader, &mut NoInput, send).await;
         })
     }))
+}
+
+/// How often the people on the floor are sampled for the `people` message.
+pub const PEOPLE_EVERY: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// The people on the floor now (sent when they changed since the last one).
+#[derive(Debug, Serialize)]
+#[serde(tag = "type", rename = "people")]
+struct People<'a> {
+    people: &'a [Person],
 }
 
 /// A bill as the dashboard's snapshot lists it.
@@ -135,9 +149,14 @@ async fn send(
     mut bill_events: broadcast::Receiver<Event>,
 ) {
     let mut resync = true;
+    let mut people_tick = tokio::time::interval(PEOPLE_EVERY);
+    people_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // What the page shows: a snapshot clears its people, so nobody until someone is seen.
+    let mut people_sent: Vec<Person> = Vec::new();
     loop {
         if resync {
             resync = false;
+            people_sent.clear();
             let Some(snap) = snapshot(&st, &fleet).await else {
                 return w
                     .close(close::GOING_AWAY, "the store is shutting down")
@@ -177,6 +196,16 @@ async fn send(
                 }
                 Err(RecvError::Closed) => return w.close(close::GOING_AWAY, "the server is shutting down").await,
             },
+            _ = people_tick.tick() => {
+                let now = people_now(&fleet);
+                if now == people_sent {
+                    true
+                } else {
+                    let ok = w.json(&People { people: &now }).await;
+                    people_sent = now;
+                    ok
+                }
+            }
         };
         if !ok {
             return;

@@ -1,7 +1,9 @@
-//! Issue 5's "a bill left open for long", decided by the server: a trolley standing at its till
-//! longer than `TILLWAY_BILL_LONG_MS` raises a `bill_long` alert on every open dashboard, a
-//! dashboard opened later finds it in its snapshot, and it ends when the trolley is paid.
-//! Every dashboard message is checked against its schema in api.yaml.
+//! What issue 5's dashboard socket decides and pushes, with a real client: "a bill left open for
+//! long", decided by the server (a trolley standing at its till longer than
+//! `TILLWAY_BILL_LONG_MS` raises a `bill_long` alert on every open dashboard, a dashboard opened
+//! later finds it in its snapshot, it ends when the trolley is paid), and the people on the
+//! floor pushed as `people` messages. Every dashboard message is checked against its schema in
+//! api.yaml.
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -224,4 +226,53 @@ async fn bill_long_is_raised_by_the_server(app: TestApp) {
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_5_people_are_pushed_to_the_dashboard_sqlite() {
+    let app = TestApp::spawn(Engine::Sqlite).await;
+    people_are_pushed_to_the_dashboard(app.expect("sqlite always runs")).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_5_people_are_pushed_to_the_dashboard_postgres() {
+    if let Some(app) = TestApp::spawn(Engine::Postgres).await {
+        people_are_pushed_to_the_dashboard(app).await;
+    }
+}
+
+async fn people_are_pushed_to_the_dashboard(app: TestApp) {
+    let (mut d, _) = Dash::connect(&app).await;
+    let r = app
+        .post(
+            "/api/v1/obstacles",
+            &app.admin(),
+            json!({"source": "dashboard-test", "items": [
+                {"x": 18.0, "y": 20.0, "vx": 0.0, "vy": 0.0, "radius_m": 0.3, "ttl_ms": 2000},
+                {"x": 8.0, "y": 30.0, "vx": 0.0, "vy": 0.0, "radius_m": 0.4, "ttl_ms": 2000},
+            ]}),
+        )
+        .await;
+    assert_eq!(r.status, 202, "{}", r.text);
+    // Nobody on the floor sends nothing: the first `people` is the camera's two.
+    let m = d.until("a people message", |m| m["type"] == "people").await;
+    let mut seen: Vec<(f64, f64, f64)> = m["people"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            (
+                p["x"].as_f64().unwrap(),
+                p["y"].as_f64().unwrap(),
+                p["radius_m"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    seen.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    assert_eq!(seen, vec![(8.0, 30.0, 0.4), (18.0, 20.0, 0.3)], "{m}");
+    // Standing still, they are not sent again; when their reports expire, an empty list is.
+    let m = d
+        .until("the next people message", |m| m["type"] == "people")
+        .await;
+    assert_eq!(m["people"], json!([]), "{m}");
 }
