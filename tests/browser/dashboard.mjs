@@ -283,10 +283,15 @@ async function tablet(browser, tills, n) {
     check(Math.abs(zoom - 3) < 0.15, `${where}: a pinch from 60 to 180 px zooms in ×3 (×${zoom.toFixed(2)}): ${JSON.stringify([v1, v2])}`);
 
     // The buttons, tapped: zoom out, then the whole store again.
+    // A tap's click comes after the touch events it is made of: wait for the view to change.
+    const changed = (from) => page.waitForFunction((f) => document.querySelector('#map svg').getAttribute('viewBox') !== f,
+      { polling: POLL, timeout: 10_000 }, from.map((v) => v.toFixed(3)).join(' '));
     await tap(page, '#zoom-out');
+    await changed(v2);
     const v3 = await viewBox(page);
     check(Math.abs(v3[2] / v2[2] - 1.3) < 0.01, `${where}: tapping − zooms out ×1.3: ${JSON.stringify([v2, v3])}`);
     await tap(page, '#zoom-reset');
+    await changed(v3);
     check(JSON.stringify(await viewBox(page)) === JSON.stringify(v0), `${where}: Whole store resets the view`);
     log(`${where}: drag panned ${dx.toFixed(0)}×${dy.toFixed(0)} px; pinch zoomed ×${zoom.toFixed(2)}; buttons zoom`);
     await page.evaluate(() => window.scrollTo(0, 0));
