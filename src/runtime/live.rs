@@ -40,6 +40,7 @@ use crate::db::trips::DbTripStore;
 use crate::domain::bill::BillEvent;
 use crate::domain::trip::TripPhase;
 use crate::error::ApiError;
+use crate::runtime::alerts::{self, Alerts};
 use crate::runtime::bills::Bills;
 use crate::runtime::devices::Devices;
 use crate::runtime::fleet::{Fleet, FleetConfig, FleetError, FleetEvent, Pose};
@@ -49,6 +50,8 @@ use crate::runtime::map::{CurrentMap, StoreMapHandle};
 #[derive(Clone)]
 pub struct Live {
     fleet: Arc<OnceCell<Fleet>>,
+    /// The active alerts, watched from the fleet's events once it runs.
+    alerts: Alerts,
 }
 
 impl std::fmt::Debug for Live {
@@ -62,7 +65,8 @@ impl std::fmt::Debug for Live {
 impl Live {
     /// Starts the fleet now if a map exists, else as soon as one is stored; then follows the
     /// map's new versions until `shutdown`. Trolleys are those `devices` knows; trips and
-    /// queues are saved to and restored from `db`, and reconciled with `bills`.
+    /// queues are saved to and restored from `db`, and reconciled with `bills`. A trolley at
+    /// its till longer than `bill_long` raises a `bill_long` alert (see `runtime::alerts`).
     #[allow(clippy::too_many_arguments)]
     pub async fn start(
         cfg: FleetConfig,
@@ -71,11 +75,13 @@ impl Live {
         db: Db,
         bills: Bills,
         pose_save: Duration,
+        bill_long: Duration,
         shutdown: CancellationToken,
         tasks: TaskTracker,
     ) -> anyhow::Result<Self> {
         let live = Live {
             fleet: Arc::new(OnceCell::new()),
+            alerts: Alerts::default(),
         };
         let mut versions = map.subscribe();
         let starter = Starter {
@@ -84,6 +90,8 @@ impl Live {
             db,
             bills,
             pose_save,
+            bill_long,
+            alerts: live.alerts.clone(),
             shutdown: shutdown.clone(),
             tasks: tasks.clone(),
         };
@@ -138,6 +146,11 @@ impl Live {
         })
     }
 
+    /// The alerts active now (none before the fleet runs).
+    pub fn alerts(&self) -> &Alerts {
+        &self.alerts
+    }
+
     /// The running fleet, if any (for code that can simply skip it).
     pub fn get(&self) -> Option<&Fleet> {
         self.fleet.get()
@@ -163,6 +176,8 @@ struct Starter {
     db: Db,
     bills: Bills,
     pose_save: Duration,
+    bill_long: Duration,
+    alerts: Alerts,
     shutdown: CancellationToken,
     tasks: TaskTracker,
 }
@@ -212,6 +227,12 @@ impl Starter {
             fleet.clone(),
             self.db.clone(),
             self.pose_save,
+            self.shutdown.clone(),
+        ));
+        self.tasks.spawn(alerts::watch(
+            fleet.clone(),
+            self.alerts.clone(),
+            self.bill_long,
             self.shutdown.clone(),
         ));
         self.tasks.spawn(bills_follow(

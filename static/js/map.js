@@ -1,10 +1,12 @@
 // The live store map in SVG, drawn from GET /api/v1/map: fixtures, tills with their queue
 // lanes, places, trolleys (number, phase colour, heading), each moving trolley's path ahead,
-// and people. Pan by dragging, zoom with the wheel or the buttons. Store frame: x east, y north,
-// metres; SVG y grows down, so y is flipped once here (sy = ymax − y).
+// and people. Pan by dragging (mouse or one finger), zoom with the wheel, a pinch or the
+// buttons. Store frame: x east, y north, metres; SVG y grows down, so y is flipped once here
+// (sy = ymax − y).
 
 const NS = 'http://www.w3.org/2000/svg';
 const MOVING = new Set(['to_queue', 'queued', 'to_till', 'to_pickup', 'released']);
+const FAR_PX_PER_M = 16; // below this a trolley's number (0.54 m type) is under 9 px
 
 function svg(tag, attrs = {}, text) {
   const e = document.createElementNS(NS, tag);
@@ -30,11 +32,14 @@ export class StoreMapView {
     this.root = svg('svg', { class: 'store-map', role: 'img', 'aria-label': 'Store map' });
     container.replaceChildren(this.root);
     this.layers = {};
-    for (const name of ['floor', 'fixtures', 'places', 'paths', 'people', 'trolleys']) {
+    // Labels last: on top of the trolleys parked around them, always readable.
+    for (const name of ['floor', 'fixtures', 'places', 'paths', 'people', 'trolleys', 'labels']) {
       this.layers[name] = svg('g', { class: `layer-${name}` });
       this.root.append(this.layers[name]);
     }
     this.installPanZoom();
+    // Also when the map first gets its size (it is drawn while the page is still hidden).
+    new ResizeObserver(() => this.applyView()).observe(this.root);
   }
 
   p(x, y) {
@@ -52,7 +57,7 @@ export class StoreMapView {
     this.home = [x0 - 1, 0 - 1, x1 - x0 + 2, y1 - y0 + 2];
     this.view = [...this.home];
     this.applyView();
-    const { floor, fixtures, places } = this.layers;
+    const { floor, fixtures, places, labels } = this.layers;
     floor.replaceChildren(svg('rect', {
       class: 'floor', x: x0, y: this.ymax - y1, width: x1 - x0, height: y1 - y0, rx: 0.4,
     }));
@@ -68,6 +73,7 @@ export class StoreMapView {
       }
     }
     places.replaceChildren();
+    labels.replaceChildren();
     for (const [i, t] of map.tills.entries()) {
       if (t.queue_slots.length) {
         places.append(svg('polyline', { class: 'lane', points: this.points([t.stop, ...t.queue_slots]) }));
@@ -78,13 +84,13 @@ export class StoreMapView {
       }
       const [sx, sy] = this.p(t.stop[0], t.stop[1]);
       places.append(svg('rect', { class: 'till-stop', x: sx - 0.5, y: sy - 0.5, width: 1, height: 1, rx: 0.2 }));
-      places.append(svg('text', { class: 'map-label', x: sx, y: sy - 1.1, 'data-till': i + 1 }, t.name));
+      labels.append(svg('text', { class: 'map-label', x: sx, y: sy - 1.1, 'data-till': i + 1 }, t.name));
     }
     const names = { pickup_bay: 'Pickup', trolley_bay: 'Trolley bay', rest_area: 'Rest area' };
     for (const pl of map.places) {
       const [cx, cy] = this.p(pl.center[0], pl.center[1]);
       places.append(svg('circle', { class: `place place-${pl.kind}`, cx, cy, r: pl.radius_m }));
-      places.append(svg('text', { class: 'map-label', x: cx, y: cy + 0.3 }, names[pl.kind] || pl.id));
+      labels.append(svg('text', { class: 'map-label', x: cx, y: cy + 0.3, 'data-place': pl.kind }, names[pl.kind] || pl.id));
     }
   }
 
@@ -160,7 +166,14 @@ export class StoreMapView {
 
   // ---- pan and zoom (viewBox) ----
   applyView() {
+    if (!this.view) return;
     this.root.setAttribute('viewBox', this.view.map((v) => v.toFixed(3)).join(' '));
+    // Far out (the whole store on a small screen) a trolley is a few pixels wide and the free
+    // ones parked side by side at the bay run together over its label: draw those smaller and
+    // without their unreadable numbers; zoom in to read them.
+    const r = this.root.getBoundingClientRect();
+    const pxPerM = Math.min(r.width / this.view[2], r.height / this.view[3]);
+    this.root.classList.toggle('far', pxPerM > 0 && pxPerM < FAR_PX_PER_M);
   }
 
   zoom(factor, cx, cy) {
@@ -194,21 +207,55 @@ export class StoreMapView {
       const [px, py] = this.toStore(e.clientX, e.clientY);
       this.zoom(e.deltaY > 0 ? 1.15 : 1 / 1.15, px, py);
     }, { passive: false });
-    let drag = null;
+    // One pointer pans; two (a pinch on a tablet) zoom about their midpoint and pan with it.
+    // Each gesture restarts from the current view whenever a finger is added or lifted.
+    const pointers = new Map(); // pointerId → { x, y } [client px]
+    let gesture = null;
+    const restart = () => {
+      const pts = [...pointers.values()];
+      if (pts.length === 1) {
+        const [p] = pts;
+        gesture = { kind: 'pan', x: p.x, y: p.y, view: [...this.view], s: this.toStore(p.x, p.y)[2] };
+      } else if (pts.length >= 2) {
+        const [a, b] = pts;
+        const mx = (a.x + b.x) / 2;
+        const my = (a.y + b.y) / 2;
+        gesture = { kind: 'pinch', d: Math.hypot(a.x - b.x, a.y - b.y), mid: this.toStore(mx, my), view: [...this.view] };
+      } else {
+        gesture = null;
+      }
+      this.root.classList.toggle('panning', gesture != null);
+    };
     this.root.addEventListener('pointerdown', (e) => {
       if (e.target.closest('.trolley')) return;
-      drag = { x: e.clientX, y: e.clientY, view: [...this.view], s: this.toStore(e.clientX, e.clientY)[2] };
+      pointers.set(e.pointerId, { x: e.clientX, y: e.clientY });
       this.root.setPointerCapture(e.pointerId);
-      this.root.classList.add('panning');
+      restart();
     });
     this.root.addEventListener('pointermove', (e) => {
-      if (!drag) return;
-      const dx = (e.clientX - drag.x) / drag.s;
-      const dy = (e.clientY - drag.y) / drag.s;
-      this.view = [drag.view[0] - dx, drag.view[1] - dy, drag.view[2], drag.view[3]];
+      if (!pointers.has(e.pointerId) || !gesture) return;
+      pointers.set(e.pointerId, { x: e.clientX, y: e.clientY });
+      const g = gesture;
+      if (g.kind === 'pan') {
+        const dx = (e.clientX - g.x) / g.s;
+        const dy = (e.clientY - g.y) / g.s;
+        this.view = [g.view[0] - dx, g.view[1] - dy, g.view[2], g.view[3]];
+        this.applyView();
+        return;
+      }
+      const [a, b] = [...pointers.values()];
+      const d = Math.hypot(a.x - b.x, a.y - b.y);
+      this.view = [...g.view];
+      this.zoom(g.d / Math.max(d, 1), g.mid[0], g.mid[1]);
+      // Keep the store point that was under the fingers' midpoint under it.
+      const [sx, sy] = this.toStore((a.x + b.x) / 2, (a.y + b.y) / 2);
+      this.view[0] += g.mid[0] - sx;
+      this.view[1] += g.mid[1] - sy;
       this.applyView();
     });
-    const end = () => { drag = null; this.root.classList.remove('panning'); };
+    const end = (e) => {
+      if (pointers.delete(e.pointerId)) restart();
+    };
     this.root.addEventListener('pointerup', end);
     this.root.addEventListener('pointercancel', end);
   }

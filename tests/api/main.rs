@@ -8,6 +8,7 @@ mod bills;
 mod cashier;
 mod codes;
 mod contract;
+mod dashboard;
 mod devices;
 mod health;
 mod live;
