@@ -12,6 +12,7 @@ use serde_json::{Value, json};
 use tillway::domain::demo;
 use tillway::domain::trip::TripPhase;
 use tillway::runtime::fleet::Fleet;
+use tillway::runtime::fleet::world::SEPARATION_M;
 use tokio::net::TcpStream;
 use tokio::time::{Instant, timeout};
 use tokio_tungstenite::tungstenite::Message;
@@ -821,7 +822,8 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
                         let d = ((px - f64::from(q[0])).powi(2) + (py - f64::from(q[1])).powi(2))
                             .sqrt()
                             - 2.0 * R;
-                        if d <= -EPS {
+                        // Trolleys keep SEPARATION_M between them (`Board::try_move`).
+                        if d <= f64::from(SEPARATION_M) - EPS {
                             let snap = fleet.snapshot().await.unwrap();
                             let of = |n: u32| snap.trolleys.iter().find(|t| t.number == n).cloned();
                             panic!(

@@ -331,8 +331,11 @@ pub struct BoardEntry {
 
 /// A trail closer than this to the board position adds nothing [m].
 const TRAIL_MIN_M: Real = 0.005;
-/// Rounding a sweep may eat into contact distance without counting as touching [m].
+/// Rounding a sweep may eat into the kept distance without counting as closer [m].
 const TOUCH_SLACK_M: Real = 1e-4;
+/// What two trolleys' footprints keep between them beyond touching, whatever the planners
+/// did: room for a device's tracking error [m].
+pub const SEPARATION_M: Real = 0.03;
 
 /// One planner step of a trolley, for [`Board::try_move`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -385,9 +388,10 @@ impl Board {
     }
 
     /// Moves a trolley's slot from `from` to `to` (its trail `from` when a device drives it) if
-    /// the sweep between them keeps `2 · radius` from every other trolley's footprint (the
-    /// segment from its trail to its position), or at least does not come closer to one it
-    /// already touches. Otherwise the slot is set standing at `from` and the answer is false.
+    /// the sweep between them keeps `2 · radius + SEPARATION_M` from every other trolley's
+    /// footprint (the segment from its trail to its position), or at least does not come
+    /// closer to one that is nearer already. Otherwise the slot is set standing at `from` and
+    /// the answer is false.
     ///
     /// Check and write are one critical section: two tasks stepping at the same moment into
     /// the same gap each planned against the other's old position, and only this makes the
@@ -395,7 +399,7 @@ impl Board {
     /// server-driven trolleys under load in tests/api/ws.rs).
     pub fn try_move(&self, idx: usize, step: Move, radius: Real) -> bool {
         let mut v = self.entries.write().unwrap_or_else(|p| p.into_inner());
-        let contact = 2.0 * radius;
+        let contact = 2.0 * radius + SEPARATION_M;
         let reach = contact + (step.to - step.from).norm();
         let ok = v.iter().enumerate().all(|(i, e)| {
             if i == idx {
@@ -762,7 +766,7 @@ mod tests {
                 for (m, p) in all.iter().enumerate() {
                     for q in &all[m + 1..] {
                         let d = segment_segment_distance(p.trail.unwrap_or(p.pos), p.pos, q.trail.unwrap_or(q.pos), q.pos);
-                        proptest::prop_assert!(d >= 2.0 * r - 1e-3, "{p:?} {q:?}: {d}");
+                        proptest::prop_assert!(d >= 2.0 * r + SEPARATION_M - 1e-3, "{p:?} {q:?}: {d}");
                     }
                 }
             }
