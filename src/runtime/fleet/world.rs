@@ -25,6 +25,8 @@ use crate::planner::{MovingObstacle, StaticWorld};
 /// that a trolley standing there leaves room for another to pass on one side, so spots are never
 /// put in a narrow passage (a waiting trolley in the 1 m strip by a lane entry blocks the lane).
 const SPOT_CLEARANCE_M: Real = 0.8;
+/// The gap between two neighbours in a parking row: room for a trolley to pass [m].
+const LOT_PASS_M: Real = 1.0;
 /// How many pickup, bay and waiting spots are prepared per place (more are shared) [–].
 const SPOTS_PER_PLACE: usize = 40;
 
@@ -147,16 +149,21 @@ impl MapState {
         let allowed = |p: Point2<Real>| world.clearance_exact(p) >= SPOT_CLEARANCE_M && outside(p);
         let spacing = cfg.spot_spacing_m.max(2.0 * map.trolley_radius_m + 0.1);
         let mut taken: Vec<Point2<Real>> = Vec::new();
+        let grid = Vector2::new(spacing, spacing);
         let spots = |center: Point2<Real>, n: usize, taken: &mut Vec<Point2<Real>>| {
-            let out = spots_near(&world, center, n, spacing, &allowed, taken, false);
+            let out = spots_near(&world, center, n, grid, spacing, &allowed, taken, false);
             taken.extend(out.iter().copied());
             out
         };
         // Parking lots (pickup and trolley bay) in rows with a free lane between every two, so
         // every parked trolley can drive out: on a full grid the first trolleys parked are
-        // boxed in by the later ones and never leave.
+        // boxed in by the later ones and never leave. And with room to pass between two parked
+        // in a row: a row of trolleys 1 m apart is a wall the field cannot see round, and a
+        // trolley cutting across it to a spot beyond stuck there (measured: 300 s in a
+        // 30-trolley run).
+        let lot_grid = Vector2::new(2.0 * map.trolley_radius_m + LOT_PASS_M, spacing);
         let lots = |center: Point2<Real>, n: usize, taken: &mut Vec<Point2<Real>>| {
-            let out = spots_near(&world, center, n, spacing, &allowed, taken, true);
+            let out = spots_near(&world, center, n, lot_grid, spacing, &allowed, taken, true);
             taken.extend(out.iter().copied());
             out
         };
@@ -279,13 +286,15 @@ fn lane_gate(world: &StaticWorld, stop: Point2<Real>, slots: &[Point2<Real>]) ->
     PolygonShape::new(&corners).ok().map(Obstacle::Polygon)
 }
 
-/// Up to `n` free spots on a grid of `spacing` around `center`, nearest first, at least
+/// Up to `n` free spots on a grid of `step` (x, y) around `center`, nearest first, at least
 /// `spacing` from the spots in `taken`; with `lanes`, only every other row (the rows between
 /// stay free to drive along).
+#[allow(clippy::too_many_arguments)]
 fn spots_near(
     world: &StaticWorld,
     center: Point2<Real>,
     n: usize,
+    step: Vector2<Real>,
     spacing: Real,
     allowed: &impl Fn(Point2<Real>) -> bool,
     taken: &[Point2<Real>],
@@ -298,7 +307,7 @@ fn spots_near(
             if lanes && j % 2 != 0 {
                 continue;
             }
-            let p = center + Vector2::new(i as Real, j as Real) * spacing;
+            let p = center + Vector2::new(i as Real * step.x, j as Real * step.y);
             if allowed(p) && taken.iter().all(|q| (p - q).norm() >= spacing - 1e-3) {
                 cand.push(p);
             }
@@ -891,6 +900,19 @@ mod tests {
             m.bay.len()
         );
         assert!(m.aisles.len() >= 40);
+        // In a lot, two spots side by side leave a trolley room to pass between them.
+        for lot in [&m.pickup, &m.bay] {
+            for (i, p) in lot.iter().enumerate() {
+                for q in &lot[i + 1..] {
+                    if (p.y - q.y).abs() < 1e-3 {
+                        assert!(
+                            (p - q).norm() >= 2.0 * 0.25 + LOT_PASS_M - 1e-3,
+                            "{p:?} {q:?}"
+                        );
+                    }
+                }
+            }
+        }
         let mut all: Vec<Point2<Real>> = m.pickup.iter().chain(&m.bay).copied().collect();
         for t in &m.tills {
             // The report's lane has six slots; the two facing gondolas five.
