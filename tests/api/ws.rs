@@ -684,13 +684,18 @@ async fn more_trolleys(app: &TestApp, from: i64, to: i64) -> BTreeMap<i64, Strin
 /// Aisle points at least 2 m apart, farthest from the tills first.
 fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
     let map = fleet.map();
+    // Clear of every trolley standing anywhere now (a device reporting its first pose puts its
+    // trolley there at once).
+    let parked: Vec<[f64; 2]> = fleet
+        .positions()
+        .iter()
+        .map(|(_, p)| [f64::from(p[0]), f64::from(p[1])])
+        .collect();
+    let dist = |a: &[f64; 2], b: &[f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
     let mut out: Vec<[f64; 2]> = Vec::new();
     for p in &map.aisles {
         let p = [f64::from(p.x), f64::from(p.y)];
-        if out
-            .iter()
-            .all(|q| ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt() >= 2.0)
-        {
+        if out.iter().all(|q| dist(q, &p) >= 2.0) && parked.iter().all(|q| dist(q, &p) >= 1.0) {
             out.push(p);
         }
         if out.len() == n {
