@@ -7,16 +7,11 @@
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use futures::StreamExt as _;
 use serde_json::{Value, json};
-use tillway::domain::demo;
-use tokio::net::TcpStream;
-use tokio::time::{Instant, timeout};
-use tokio_tungstenite::tungstenite::Message;
-use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
-use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+use tokio::time::Instant;
 
-use crate::helpers::{Engine, TestApp, contract};
+use crate::helpers::{Engine, TestApp, fill};
+use crate::socket::Ws;
 
 const ROUTE: &str = "/api/v1/dashboard/ws";
 /// A trolley crossing the store and a busy 2-core machine: generous, never a timing assert.
@@ -43,72 +38,14 @@ async fn issue_5_bill_long_is_raised_by_the_server_postgres() {
     }
 }
 
-/// A dashboard socket whose every message is checked against api.yaml.
-struct Dash(WebSocketStream<MaybeTlsStream<TcpStream>>);
-
-impl Dash {
-    async fn connect(app: &TestApp) -> (Dash, Value) {
-        let mut req = format!("ws://{}{ROUTE}", app.addr)
-            .into_client_request()
-            .unwrap();
-        req.headers_mut().insert(
-            "authorization",
-            format!("Bearer {}", app.cashier()).parse().unwrap(),
-        );
-        let (ws, _) = timeout(WAIT, tokio_tungstenite::connect_async(req))
-            .await
-            .expect("connect in time")
-            .expect("the dashboard upgrade");
-        let mut d = Dash(ws);
-        let snap = d.next().await;
-        assert_eq!(snap["type"], "snapshot", "{snap}");
-        (d, snap)
-    }
-
-    async fn next(&mut self) -> Value {
-        loop {
-            let m = timeout(WAIT, self.0.next())
-                .await
-                .expect("a dashboard message in time")
-                .expect("the socket is open")
-                .expect("a frame");
-            match m {
-                Message::Text(t) => {
-                    let v: Value = serde_json::from_str(&t).expect("JSON");
-                    check(&v);
-                    return v;
-                }
-                Message::Ping(_) | Message::Pong(_) | Message::Frame(_) => {}
-                other => panic!("unexpected frame {other:?}"),
-            }
-        }
-    }
-
-    /// The next message for which `want` holds (others skipped), within [`WAIT`].
-    async fn until(&mut self, what: &str, want: impl Fn(&Value) -> bool) -> Value {
-        let deadline = Instant::now() + WAIT;
-        loop {
-            assert!(Instant::now() < deadline, "no {what} within {WAIT:?}");
-            let m = self.next().await;
-            if want(&m) {
-                return m;
-            }
-        }
-    }
-}
-
-/// Panics unless `msg` is a documented dashboard message matching its schema.
-fn check(msg: &Value) {
-    let messages = contract().doc["paths"][ROUTE]["get"]["x-websocket-messages"]
-        .as_array()
-        .expect("documented messages");
-    let i = messages
-        .iter()
-        .position(|m| m["direction"] == "server" && m["example"]["type"] == msg["type"])
-        .unwrap_or_else(|| panic!("an undocumented dashboard message: {msg}"));
-    let pointer = format!("#/paths/~1api~1v1~1dashboard~1ws/get/x-websocket-messages/{i}/schema");
-    let errors = contract().errors_at(&pointer, msg);
-    assert!(errors.is_empty(), "{msg} breaks its schema: {errors:?}");
+/// A cashier's dashboard socket (every message checked against api.yaml) and its snapshot.
+async fn dashboard(app: &TestApp) -> (Ws, Value) {
+    let mut ws = Ws::connect(app, ROUTE, Some(&app.cashier()))
+        .await
+        .expect("the dashboard upgrade");
+    let snap = ws.next().await;
+    assert_eq!(snap["type"], "snapshot", "{snap}");
+    (ws, snap)
 }
 
 fn bill_long_of(alerts: &Value, n: i64) -> Option<&Value> {
@@ -129,22 +66,10 @@ fn now_ms() -> u64 {
 async fn bill_long_is_raised_by_the_server(app: TestApp) {
     let n: i64 = 3;
     let started_ms = now_ms();
-    let (mut a, snap) = Dash::connect(&app).await;
+    let (mut a, snap) = dashboard(&app).await;
     assert_eq!(snap["alerts"], json!([]), "no alert at the start");
 
-    let p = demo::catalogue()
-        .into_iter()
-        .find(|p| p.name == "Bananas")
-        .expect("demo bananas");
-    let code = demo::code_to_scan(&p, &demo::label_layouts(), 1180).unwrap();
-    let r = app
-        .post(
-            &format!("/api/v1/trolleys/{n}/bill/scans"),
-            &app.scanner(n),
-            json!({"scan_id": "alerts-1", "code": code.short_form()}),
-        )
-        .await;
-    assert_eq!(r.status, 201, "{}", r.text);
+    fill(&app, n).await;
     let r = app
         .post(
             &format!("/api/v1/trolleys/{n}/checkout"),
@@ -158,7 +83,7 @@ async fn bill_long_is_raised_by_the_server(app: TestApp) {
 
     // Nothing is raised while the trolley drives to its till.
     let arrived = a
-        .until("trolley 3 at its till", |m| {
+        .until("trolley 3 at its till", WAIT, |m| {
             assert!(
                 !(m["type"] == "alert" && m["kind"] == "bill_long"),
                 "bill_long before the trolley reached its till: {m}"
@@ -170,7 +95,9 @@ async fn bill_long_is_raised_by_the_server(app: TestApp) {
     assert_eq!(arrived["till"], till);
 
     // The alert comes after the limit, not at once, and only for this trolley.
-    let alert = a.until("a bill_long alert", |m| m["type"] == "alert").await;
+    let alert = a
+        .until("a bill_long alert", WAIT, |m| m["type"] == "alert")
+        .await;
     assert_eq!(
         alert,
         json!({"type": "alert", "trolley": n, "kind": "bill_long"})
@@ -183,7 +110,7 @@ async fn bill_long_is_raised_by_the_server(app: TestApp) {
     );
 
     // A dashboard opened now finds it in its snapshot, since the trolley's arrival.
-    let (mut b, snap) = Dash::connect(&app).await;
+    let (mut b, snap) = dashboard(&app).await;
     let found = bill_long_of(&snap["alerts"], n)
         .unwrap_or_else(|| panic!("no bill_long in a later snapshot: {}", snap["alerts"]));
     let since = found["since_ms"].as_u64().unwrap();
@@ -205,7 +132,7 @@ async fn bill_long_is_raised_by_the_server(app: TestApp) {
         )
         .await;
     assert_eq!(r.status, 201, "{}", r.text);
-    b.until("trolley 3 leaving its till", |m| {
+    b.until("trolley 3 leaving its till", WAIT, |m| {
         assert!(
             !(m["type"] == "alert" && m["trolley"] == n),
             "a repeated alert for trolley {n}: {m}"
@@ -215,7 +142,7 @@ async fn bill_long_is_raised_by_the_server(app: TestApp) {
     .await;
     let deadline = Instant::now() + WAIT;
     loop {
-        let (_c, snap) = Dash::connect(&app).await;
+        let (_c, snap) = dashboard(&app).await;
         if bill_long_of(&snap["alerts"], n).is_none() {
             break;
         }
@@ -242,7 +169,7 @@ async fn issue_5_people_are_pushed_to_the_dashboard_postgres() {
 }
 
 async fn people_are_pushed_to_the_dashboard(app: TestApp) {
-    let (mut d, _) = Dash::connect(&app).await;
+    let (mut d, _) = dashboard(&app).await;
     let r = app
         .post(
             "/api/v1/obstacles",
@@ -255,7 +182,9 @@ async fn people_are_pushed_to_the_dashboard(app: TestApp) {
         .await;
     assert_eq!(r.status, 202, "{}", r.text);
     // Nobody on the floor sends nothing: the first `people` is the camera's two.
-    let m = d.until("a people message", |m| m["type"] == "people").await;
+    let m = d
+        .until("a people message", WAIT, |m| m["type"] == "people")
+        .await;
     let mut seen: Vec<(f64, f64, f64)> = m["people"]
         .as_array()
         .unwrap()
@@ -272,7 +201,7 @@ async fn people_are_pushed_to_the_dashboard(app: TestApp) {
     assert_eq!(seen, vec![(8.0, 30.0, 0.4), (18.0, 20.0, 0.3)], "{m}");
     // Standing still, they are not sent again; when their reports expire, an empty list is.
     let m = d
-        .until("the next people message", |m| m["type"] == "people")
+        .until("the next people message", WAIT, |m| m["type"] == "people")
         .await;
     assert_eq!(m["people"], json!([]), "{m}");
 }

@@ -550,3 +550,22 @@ impl Contract {
         );
     }
 }
+
+/// Scans one product onto trolley `n`'s bill (checkout needs something to pay for).
+pub async fn fill(app: &TestApp, n: i64) {
+    let p = tillway::domain::demo::catalogue()
+        .into_iter()
+        .find(|p| p.name == "Bananas")
+        .expect("demo bananas");
+    let code =
+        tillway::domain::demo::code_to_scan(&p, &tillway::domain::demo::label_layouts(), 1180)
+            .unwrap();
+    let r = app
+        .post(
+            &format!("/api/v1/trolleys/{n}/bill/scans"),
+            &app.scanner(n),
+            serde_json::json!({"scan_id": format!("fill-{n}"), "code": code.short_form()}),
+        )
+        .await;
+    assert_eq!(r.status, 201, "{}", r.text);
+}

@@ -18,4 +18,5 @@ mod security;
 mod sessions;
 mod simulations;
 mod slow_clients;
+mod socket;
 mod ws;

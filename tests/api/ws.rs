@@ -13,73 +13,12 @@ use tillway::domain::demo;
 use tillway::domain::trip::TripPhase;
 use tillway::runtime::fleet::Fleet;
 use tillway::runtime::fleet::world::SEPARATION_M;
-use tokio::net::TcpStream;
 use tokio::time::{Instant, timeout};
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
-use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
-use crate::helpers::{TestApp, contract, on_both};
-
-/// A network wait longer than this fails the test.
-const WAIT: Duration = Duration::from_secs(15);
-
-/// The templated route of a socket path.
-fn route_of(path: &str) -> &'static str {
-    if path.starts_with("/api/v1/trolleys/") {
-        "/api/v1/trolleys/{n}/ws"
-    } else if path.starts_with("/api/v1/dashboard") {
-        "/api/v1/dashboard/ws"
-    } else {
-        "/api/v1/display/ws"
-    }
-}
-
-fn escape(s: &str) -> String {
-    s.replace('~', "~0")
-        .replace('/', "~1")
-        .replace('{', "%7B")
-        .replace('}', "%7D")
-}
-
-/// The documented messages of a route: (index, direction, type, example).
-fn documented(route: &str) -> Vec<(usize, String, String, Value)> {
-    contract().doc["paths"][route]["get"]["x-websocket-messages"]
-        .as_array()
-        .unwrap_or_else(|| panic!("{route} has no x-websocket-messages"))
-        .iter()
-        .enumerate()
-        .map(|(i, m)| {
-            (
-                i,
-                m["direction"].as_str().unwrap().to_owned(),
-                m["example"]["type"].as_str().unwrap().to_owned(),
-                m["example"].clone(),
-            )
-        })
-        .collect()
-}
-
-/// Panics unless `msg` is a documented server message of `route` and matches its schema.
-fn check_server_message(route: &str, msg: &Value) {
-    let kind = msg["type"]
-        .as_str()
-        .unwrap_or_else(|| panic!("no type: {msg}"));
-    let (i, ..) = documented(route)
-        .into_iter()
-        .find(|(_, dir, t, _)| dir == "server" && t == kind)
-        .unwrap_or_else(|| panic!("{route} sent an undocumented message: {msg}"));
-    let pointer = format!(
-        "#/paths/{}/get/x-websocket-messages/{i}/schema",
-        escape(route)
-    );
-    let errors = contract().errors_at(&pointer, msg);
-    assert!(
-        errors.is_empty(),
-        "{route}: a real message breaks its schema:\n{}\n{msg}",
-        errors.join("\n")
-    );
-}
+use crate::helpers::{TestApp, contract, fill, on_both};
+use crate::socket::{End, WAIT, Ws, check_server_message, documented, escape};
 
 #[test]
 fn every_websocket_message_example_matches_its_schema() {
@@ -117,133 +56,12 @@ fn every_websocket_message_example_matches_its_schema() {
     );
 }
 
-/// A WebSocket client whose every server message is checked against api.yaml.
-struct Ws {
-    route: &'static str,
-    inner: WebSocketStream<MaybeTlsStream<TcpStream>>,
-}
-
-/// What the server said when it ended the conversation.
-#[derive(Debug, PartialEq)]
-enum End {
-    Closed(Option<u16>),
-    Gone,
-}
-
-impl Ws {
-    async fn connect(app: &TestApp, path: &str, token: Option<&str>) -> Result<Ws, u16> {
-        let mut req = format!("ws://{}{}", app.addr, path)
-            .into_client_request()
-            .unwrap();
-        if let Some(t) = token {
-            req.headers_mut()
-                .insert("authorization", format!("Bearer {t}").parse().unwrap());
-        }
-        match timeout(WAIT, tokio_tungstenite::connect_async(req))
-            .await
-            .expect("handshake within the wait")
-        {
-            Ok((inner, res)) => {
-                assert_eq!(res.status(), 101);
-                Ok(Ws {
-                    route: route_of(path),
-                    inner,
-                })
-            }
-            Err(tokio_tungstenite::tungstenite::Error::Http(res)) => {
-                let ct = res
-                    .headers()
-                    .get("content-type")
-                    .map(|v| v.to_str().unwrap().to_owned());
-                assert_eq!(ct.as_deref(), Some("application/problem+json"));
-                Err(res.status().as_u16())
-            }
-            Err(e) => panic!("handshake failed: {e}"),
-        }
-    }
-
-    /// The next JSON message (skipping pings), or how the conversation ended.
-    async fn recv(&mut self) -> Result<Value, End> {
-        loop {
-            let m = timeout(WAIT, self.inner.next())
-                .await
-                .unwrap_or_else(|_| panic!("{}: nothing within {WAIT:?}", self.route));
-            match m {
-                Some(Ok(Message::Text(t))) => {
-                    let v: Value = serde_json::from_str(&t).expect("JSON text");
-                    check_server_message(self.route, &v);
-                    return Ok(v);
-                }
-                Some(Ok(Message::Close(f))) => {
-                    return Err(End::Closed(f.map(|f| u16::from(f.code))));
-                }
-                Some(Ok(Message::Ping(_) | Message::Pong(_) | Message::Frame(_))) => {}
-                Some(Ok(Message::Binary(_))) => panic!("binary frame from the server"),
-                Some(Err(_)) | None => return Err(End::Gone),
-            }
-        }
-    }
-
-    async fn next(&mut self) -> Value {
-        self.recv().await.expect("a message")
-    }
-
-    /// The next message of type `kind` (others skipped).
-    async fn next_of(&mut self, kind: &str) -> Value {
-        let deadline = Instant::now() + WAIT;
-        loop {
-            assert!(
-                Instant::now() < deadline,
-                "no {kind} message within {WAIT:?}"
-            );
-            let m = self.next().await;
-            if m["type"] == kind {
-                return m;
-            }
-        }
-    }
-
-    async fn send(&mut self, v: Value) {
-        timeout(WAIT, self.inner.send(Message::Text(v.to_string().into())))
-            .await
-            .expect("send within the wait")
-            .expect("send");
-    }
-
-    /// Reads until the server closes; its close code.
-    async fn closed(&mut self) -> End {
-        loop {
-            match self.recv().await {
-                Ok(_) => {}
-                Err(end) => return end,
-            }
-        }
-    }
-}
-
 fn fleet(app: &TestApp) -> Fleet {
     app.state
         .live
         .get()
         .expect("the demo store has a map")
         .clone()
-}
-
-/// Scans one product onto trolley `n`'s bill (checkout needs something to pay for).
-async fn fill(app: &TestApp, n: i64) {
-    let p = demo::catalogue()
-        .into_iter()
-        .find(|p| p.name == "Bananas")
-        .expect("demo bananas");
-    let code = demo::code_to_scan(&p, &demo::label_layouts(), 1180).unwrap();
-    let r = app
-        .post(
-            &format!("/api/v1/trolleys/{n}/bill/scans"),
-            &app.scanner(n),
-            json!({"scan_id": format!("fill-{n}"), "code": code.short_form()}),
-        )
-        .await;
-    assert_eq!(r.status, 201, "{}", r.text);
 }
 
 // --- upgrades -----------------------------------------------------------------------------
