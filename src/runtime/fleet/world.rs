@@ -75,6 +75,8 @@ fn pt(xy: [Real; 2]) -> Point2<Real> {
     Point2::new(xy[0], xy[1])
 }
 
+/// How far out from a lane's last slot its way in is kept free of spots [m].
+const APPROACH_M: Real = 3.5;
 /// How far from its axis a trolley still counts as inside a queue lane [m].
 const LANE_HALF_M: Real = 1.5;
 /// A trolley less than this ahead of a slot's place counts as level with it [m].
@@ -146,10 +148,36 @@ impl MapState {
                 .any(|(lo, hi)| p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y)
                 && !stops.iter().any(|(c, r)| (p - c).norm() < *r)
         };
-        let allowed = |p: Point2<Real>| world.clearance_exact(p) >= SPOT_CLEARANCE_M && outside(p);
+        // The way into each lane: no spot may stand in it, or trolleys waiting for a slot wall the
+        // lane's mouth off from the one whose slot it is (measured: a 300 s jam at till 2).
+        let approaches: Vec<(Point2<Real>, Vector2<Real>)> = map
+            .tills
+            .iter()
+            .filter(|t| !t.queue_slots.is_empty())
+            .map(|t| {
+                let slots: Vec<Point2<Real>> = t.queue_slots.iter().map(|s| pt(*s)).collect();
+                (slots[slots.len() - 1], lane_out(pt(t.stop), &slots))
+            })
+            .collect();
+        let clear_of_approaches = |p: Point2<Real>| {
+            approaches.iter().all(|(last, out)| {
+                let d = p - last;
+                let along = d.dot(out);
+                let across = (d - out * along).norm();
+                !((0.0..=APPROACH_M).contains(&along)
+                    && across <= LANE_HALF_M + map.trolley_radius_m)
+            })
+        };
+        let allowed = |p: Point2<Real>| {
+            world.clearance_exact(p) >= SPOT_CLEARANCE_M && outside(p) && clear_of_approaches(p)
+        };
         let spacing = cfg.spot_spacing_m.max(2.0 * map.trolley_radius_m + 0.1);
         let mut taken: Vec<Point2<Real>> = Vec::new();
-        let grid = Vector2::new(spacing, spacing);
+        // Waiting spots stand as far apart as parking spots: room to pass between them.
+        let grid = Vector2::new(
+            (2.0 * map.trolley_radius_m + LOT_PASS_M).max(spacing),
+            (2.0 * map.trolley_radius_m + LOT_PASS_M).max(spacing),
+        );
         let spots = |center: Point2<Real>, n: usize, taken: &mut Vec<Point2<Real>>| {
             let out = spots_near(&world, center, n, grid, spacing, &allowed, taken, false);
             taken.extend(out.iter().copied());
@@ -917,7 +945,29 @@ mod tests {
         for t in &m.tills {
             // The report's lane has six slots; the two facing gondolas five.
             assert_eq!(t.slots.len(), if t.id == 2 { 6 } else { 5 });
-            assert!(!t.waiting.is_empty(), "till {} has nowhere to wait", t.id);
+            assert!(
+                t.waiting.len() >= 5,
+                "till {} has too few places to wait",
+                t.id
+            );
+            // None in the way into any lane, and two never closer than a trolley can pass.
+            for w in &t.waiting {
+                for g in &m.tills {
+                    let last = g.slots[g.slots.len() - 1];
+                    let out = lane_out(g.stop, &g.slots);
+                    let along = (w - last).dot(&out);
+                    let across = ((w - last) - out * along).norm();
+                    assert!(
+                        !(0.0..=APPROACH_M).contains(&along) || across > LANE_HALF_M + 0.25,
+                        "waiting spot {w:?} of till {} is in the way into till {}",
+                        t.id,
+                        g.id
+                    );
+                }
+                for v in &t.waiting {
+                    assert!(v == w || (v - w).norm() >= 2.0 * 0.25 + LOT_PASS_M - 1e-3);
+                }
+            }
             all.extend(&t.waiting);
         }
         for (i, p) in all.iter().enumerate() {
