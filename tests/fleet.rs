@@ -5,13 +5,13 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use tillway::domain::till_queue::QueueConfig;
+use tillway::domain::till_queue::{QueueConfig, TillQueues};
 use tillway::domain::trip::TripPhase;
 use tillway::geometry::{Real, demo_store};
 use tillway::runtime::fleet::sim::{self, DirectCashier, DirectShop};
 use tillway::runtime::fleet::{
     AlertKind, DriveMode, Fleet, FleetConfig, FleetError, FleetEvent, MemoryStore, Pose, SimConfig,
-    TrolleyEvent, TrolleyFeed,
+    TripRecord, TrolleyEvent, TrolleyFeed,
 };
 use tokio::sync::broadcast::error::TryRecvError;
 use tokio_util::sync::CancellationToken;
@@ -61,6 +61,19 @@ async fn start(cfg: FleetConfig) -> Running {
         tasks,
         store,
     }
+}
+
+/// A new process: the trolleys of `records` where they were saved, their trips restored.
+async fn restart(records: Vec<TripRecord>, queues: Option<TillQueues>) -> Running {
+    let run = start(cfg()).await;
+    for r in &records {
+        run.fleet
+            .add_trolley(r.trolley, Some([r.pose.x, r.pose.y]))
+            .await
+            .unwrap();
+    }
+    run.fleet.restore(records, queues).await.unwrap();
+    run
 }
 
 impl Running {
@@ -458,15 +471,8 @@ async fn restore_puts_queued_trolleys_back_in_their_queue() {
     // A new process: same trolleys, the persisted records.
     let (records, queues) = store.load();
     assert!(queues.is_some());
-    let run = start(cfg()).await;
+    let run = restart(records, queues).await;
     let fleet = &run.fleet;
-    for r in &records {
-        fleet
-            .add_trolley(r.trolley, Some([r.pose.x, r.pose.y]))
-            .await
-            .unwrap();
-    }
-    fleet.restore(records, queues).await.unwrap();
     let after = fleet.snapshot().await.unwrap();
     assert_eq!(before.tills, after.tills);
     for t in &before.trolleys {
@@ -538,15 +544,8 @@ async fn a_trolley_restored_short_of_its_till_whose_bill_was_paid_leaves_for_pic
         r.pose.x = starts[3][0];
         r.pose.y = starts[3][1];
     }
-    let run = start(cfg()).await;
+    let run = restart(records, queues).await;
     let fleet = &run.fleet;
-    for r in &records {
-        fleet
-            .add_trolley(r.trolley, Some([r.pose.x, r.pose.y]))
-            .await
-            .unwrap();
-    }
-    fleet.restore(records, queues).await.unwrap();
     let s = fleet.snapshot().await.unwrap();
     assert_eq!(phase_of(&s, a), Some(TripPhase::ToTill));
     assert_eq!(phase_of(&s, b), Some(TripPhase::Queued));

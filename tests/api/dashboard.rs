@@ -10,7 +10,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use serde_json::{Value, json};
 use tokio::time::Instant;
 
-use crate::helpers::{Engine, TestApp, fill};
+use crate::helpers::{Engine, TestApp, fill_and_check_out};
 use crate::socket::Ws;
 
 const ROUTE: &str = "/api/v1/dashboard/ws";
@@ -69,17 +69,9 @@ async fn bill_long_is_raised_by_the_server(app: TestApp) {
     let (mut a, snap) = dashboard(&app).await;
     assert_eq!(snap["alerts"], json!([]), "no alert at the start");
 
-    fill(&app, n).await;
-    let r = app
-        .post(
-            &format!("/api/v1/trolleys/{n}/checkout"),
-            &app.cashier(),
-            json!({}),
-        )
-        .await;
-    assert_eq!(r.status, 200, "{}", r.text);
-    let till = r.body["trip"]["till"].as_u64().unwrap();
-    let total = r.body["total_minor"].as_i64().unwrap();
+    let trip = fill_and_check_out(&app, n).await;
+    let till = trip["trip"]["till"].as_u64().unwrap();
+    let total = trip["total_minor"].as_i64().unwrap();
 
     // Nothing is raised while the trolley drives to its till.
     let arrived = a

@@ -569,3 +569,17 @@ pub async fn fill(app: &TestApp, n: i64) {
         .await;
     assert_eq!(r.status, 201, "{}", r.text);
 }
+
+/// Fills and checks out trolley `n` over REST (a cashier may do both); the checkout's answer.
+pub async fn fill_and_check_out(app: &TestApp, n: i64) -> Value {
+    fill(app, n).await;
+    let r = app
+        .post(
+            &format!("/api/v1/trolleys/{n}/checkout"),
+            &app.cashier(),
+            serde_json::json!({}),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    r.body
+}

@@ -17,7 +17,7 @@ use tokio::time::{Instant, timeout};
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
 
-use crate::helpers::{TestApp, contract, fill, on_both};
+use crate::helpers::{TestApp, contract, fill, fill_and_check_out, on_both};
 use crate::socket::{End, WAIT, Ws, check_server_message, documented, escape};
 
 #[test]
@@ -802,20 +802,6 @@ async fn dump_fleet(fleet: &Fleet) {
     }
 }
 
-/// Fills and checks out trolley `n` over REST (a cashier may do both); its assigned till.
-async fn checkout(app: &TestApp, n: i64) -> u64 {
-    fill(app, n).await;
-    let r = app
-        .post(
-            &format!("/api/v1/trolleys/{n}/checkout"),
-            &app.cashier(),
-            json!({}),
-        )
-        .await;
-    assert_eq!(r.status, 200, "{}", r.text);
-    r.body["trip"]["till"].as_u64().unwrap()
-}
-
 on_both!(closing_a_till_with_a_queue_sends_it_to_the_others);
 
 async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
@@ -828,7 +814,12 @@ async fn closing_a_till_with_a_queue_sends_it_to_the_others(app: TestApp) {
     // Nine trolleys check out: each till gets a queue.
     let mut till_of = BTreeMap::new();
     for n in 1..=9 {
-        till_of.insert(n, checkout(&app, n).await);
+        till_of.insert(
+            n,
+            fill_and_check_out(&app, n).await["trip"]["till"]
+                .as_u64()
+                .unwrap(),
+        );
     }
     let closing = *till_of.values().next().unwrap();
     let queued: Vec<i64> = till_of
@@ -968,7 +959,7 @@ async fn a_dashboard_that_never_reads_does_not_delay_a_trolleys_waypoints(app: T
     assert_eq!(dash.next().await["type"], "snapshot");
     // Ten server-driven trolleys fill the event stream, trolley 11 follows its waypoints.
     for n in 1..=10 {
-        checkout(&app, n).await;
+        fill_and_check_out(&app, n).await;
     }
     let mut ws = Ws::connect(&app, "/api/v1/trolleys/11/ws", Some(&app.trolley(11)))
         .await
@@ -976,7 +967,7 @@ async fn a_dashboard_that_never_reads_does_not_delay_a_trolleys_waypoints(app: T
     let start = fleet(&app).trolley(11).await.unwrap().pose;
     ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0}))
         .await;
-    checkout(&app, 11).await;
+    fill_and_check_out(&app, 11).await;
     let mut arrivals = Vec::new();
     let mut at = [f64::from(start.x), f64::from(start.y)];
     let until = Instant::now() + Duration::from_secs(8);
@@ -1037,7 +1028,7 @@ async fn a_restart_with_trolleys_in_the_queue_keeps_them_there(app: TestApp) {
     let settings = [("TILLWAY_SIM_SPEED", "4"), ("TILLWAY_TICK_MS", "50")];
     let app = restart_with(app, &settings).await;
     for n in 1..=7 {
-        checkout(&app, n).await;
+        fill_and_check_out(&app, n).await;
     }
     // Until every one of them has reached its queue (or, at its head, its till).
     let deadline = Instant::now() + Duration::from_secs(120);

@@ -402,25 +402,14 @@ impl Board {
         v.len() - 1
     }
 
-    /// Updates a trolley's slot (a trolley that is where the board says: no trail).
+    /// Updates a trolley's slot: a trolley that stands where the board says (no trail; a
+    /// step, with its trail, goes through [`Board::try_move`]).
     pub fn set(&self, idx: usize, pos: Point2<Real>, vel: Vector2<Real>) {
-        self.set_with_trail(idx, pos, vel, None);
-    }
-
-    /// Updates a trolley's slot; `trail` is its device's last reported position while it is
-    /// still on its way to `pos`.
-    pub fn set_with_trail(
-        &self,
-        idx: usize,
-        pos: Point2<Real>,
-        vel: Vector2<Real>,
-        trail: Option<Point2<Real>>,
-    ) {
         let mut v = self.entries.write().unwrap_or_else(|p| p.into_inner());
         if let Some(e) = v.get_mut(idx) {
             e.pos = pos;
             e.vel = vel;
-            e.trail = trail;
+            e.trail = None;
         }
     }
 
@@ -655,12 +644,13 @@ mod tests {
             trail: None,
         });
         let vel = Vector2::new(1.0, 0.0);
-        board.set_with_trail(
-            other,
-            Point2::new(1.2, 0.0),
+        let device_step = |from: Point2<Real>| Move {
+            from,
+            to: Point2::new(1.2, 0.0),
             vel,
-            Some(Point2::new(1.0, 0.0)),
-        );
+            device: true,
+        };
+        assert!(board.try_move(other, device_step(Point2::new(1.0, 0.0)), 0.25));
         let mut out = Vec::new();
         board.neighbours(me, Point2::new(0.0, 0.0), 4.0, 0.25, 0.5, &mut out);
         assert_eq!(out.len(), 2, "the waypoint and the trail");
@@ -669,12 +659,7 @@ mod tests {
         assert_eq!(out[1].now, Vector2::new(1.0, 0.0));
         assert_eq!(out[1].next, out[1].now, "the trail stands");
         // Arrived (no trail) or a trail on the waypoint itself: one obstacle.
-        board.set_with_trail(
-            other,
-            Point2::new(1.2, 0.0),
-            vel,
-            Some(Point2::new(1.2, 0.001)),
-        );
+        assert!(board.try_move(other, device_step(Point2::new(1.2, 0.001)), 0.25));
         out.clear();
         board.neighbours(me, Point2::new(0.0, 0.0), 4.0, 0.25, 0.5, &mut out);
         assert_eq!(out.len(), 1);
