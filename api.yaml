@@ -1942,11 +1942,15 @@ components:
       description: |
         Why an alert was raised: `stale_pose` (no fresh position from the trolley's device; it
         was told to stop), `pose_recovered` (positions again: ends `stale_pose`), `unreachable`
-        (the planner finds no route to the trolley's goal), `help` (the customer pressed help),
+        (the planner finds no route to the trolley's goal), `stuck` (no progress towards its goal
+        for 30 s of simulated time: a jam, or something standing where it must go), `unstuck` (it
+        progresses again, reached its goal or got a new one: ends `stuck`), `help` (the customer
+        pressed help),
         `bill_long` (the trolley has stood at its till longer than `TILLWAY_BILL_LONG_MS`,
         default 5 min). An alert holds until: `pose_recovered` for `stale_pose`; the trolley
-        leaving `at_till` for `bill_long`; the trolley's next phase for `unreachable` and `help`.
-      enum: [stale_pose, pose_recovered, unreachable, help, bill_long]
+        leaving `at_till` for `bill_long`; `unstuck` or the trolley's next phase for `stuck`; the
+        trolley's next phase for `unreachable` and `help`.
+      enum: [stale_pose, pose_recovered, unreachable, stuck, unstuck, help, bill_long]
     Person:
       description: A person on the floor, as the planners avoid them and the map draws them.
       type: object

@@ -10,8 +10,8 @@ use tillway::domain::trip::TripPhase;
 use tillway::geometry::{Real, demo_store};
 use tillway::runtime::fleet::sim::{self, DirectCashier, DirectShop};
 use tillway::runtime::fleet::{
-    AlertKind, DriveMode, Fleet, FleetConfig, FleetError, FleetEvent, MemoryStore, Pose, SimConfig,
-    TripRecord, TrolleyEvent, TrolleyFeed,
+    AlertKind, DriveMode, Fleet, FleetConfig, FleetError, FleetEvent, MemoryStore, PersonReport,
+    Pose, SimConfig, TripRecord, TrolleyEvent, TrolleyFeed,
 };
 use tokio::sync::broadcast::error::TryRecvError;
 use tokio_util::sync::CancellationToken;
@@ -567,5 +567,56 @@ async fn a_trolley_restored_short_of_its_till_whose_bill_was_paid_leaves_for_pic
     assert!(fleet.settled(9).await.is_err());
     // The till is free again: c is served.
     until(fleet, 6_000, |s| phase_of(s, c) == Some(TripPhase::AtTill)).await;
+    run.stop().await;
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_trolley_that_cannot_progress_raises_stuck_until_it_moves_on() {
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    fleet.add_trolley(3, Some([8.0, 10.0])).await.unwrap();
+    let mut dash = fleet.subscribe();
+    // A ring of people round it, 0.1 m apart: no way out.
+    let ring: Vec<PersonReport> = (0..8)
+        .map(|k| {
+            let a = k as Real * std::f32::consts::TAU / 8.0;
+            PersonReport {
+                x: 8.0 + 0.9 * a.cos(),
+                y: 10.0 + 0.9 * a.sin(),
+                vx: 0.0,
+                vy: 0.0,
+                radius_m: 0.3,
+                ttl_ms: 600_000,
+            }
+        })
+        .collect();
+    fleet.report_people(7, &ring, true);
+    fleet.checkout(3, 2).await.unwrap();
+    let mut seen = Vec::new();
+    let mut collect = |dash: &mut tokio::sync::broadcast::Receiver<FleetEvent>| {
+        while let Ok(ev) = dash.try_recv() {
+            if let FleetEvent::Alert { trolley: 3, kind } = ev {
+                seen.push(kind);
+            }
+        }
+        seen.clone()
+    };
+    // Not yet after 25 s (simulated: SIM_SPEED 1); raised once after 30 s.
+    tokio::time::sleep(Duration::from_secs(25)).await;
+    assert!(!collect(&mut dash).contains(&AlertKind::Stuck));
+    tokio::time::sleep(Duration::from_secs(10)).await;
+    assert_eq!(collect(&mut dash), vec![AlertKind::Stuck]);
+    tokio::time::sleep(Duration::from_secs(20)).await;
+    assert_eq!(collect(&mut dash), vec![AlertKind::Stuck], "raised once");
+    // The people step aside: it drives on, and the alert ends.
+    fleet.report_people(7, &[], true);
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    assert_eq!(
+        collect(&mut dash),
+        vec![AlertKind::Stuck, AlertKind::Unstuck]
+    );
+    let s = fleet.snapshot().await.unwrap();
+    let t = s.trolleys.iter().find(|t| t.number == 3).unwrap();
+    assert!(t.pose.x > 8.5, "it moved on: {:?}", t.pose);
     run.stop().await;
 }

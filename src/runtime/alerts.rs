@@ -13,6 +13,7 @@
 //! | `stale_pose`  | `pose_recovered` for the trolley                              |
 //! | `bill_long`   | the trolley leaves `at_till` (paid, or its trip ended)        |
 //! | `unreachable` | the trolley's phase changes (a new goal is planned afresh)    |
+//! | `stuck`       | `unstuck` for the trolley, or its phase changes               |
 //! | `help`        | the trolley's phase changes (somebody dealt with its trip)    |
 //!
 //! Dashboards apply the same rules to the live events, so an open page and one opened later
@@ -89,6 +90,7 @@ impl Alerts {
     fn on_alert(&self, trolley: u32, kind: AlertKind) {
         match kind {
             AlertKind::PoseRecovered => self.clear(trolley, &[AlertKind::StalePose]),
+            AlertKind::Unstuck => self.clear(trolley, &[AlertKind::Stuck]),
             kind => self.raise(trolley, kind, now_ms()),
         }
     }
@@ -125,8 +127,10 @@ impl Watch {
             raised: false,
         });
         if s.phase != info.phase {
-            self.alerts
-                .clear(trolley, &[AlertKind::Unreachable, AlertKind::Help]);
+            self.alerts.clear(
+                trolley,
+                &[AlertKind::Unreachable, AlertKind::Help, AlertKind::Stuck],
+            );
         }
         s.phase = info.phase;
         if info.phase == Some(TripPhase::AtTill) {
@@ -235,8 +239,13 @@ mod tests {
         w.alerts.on_alert(3, AlertKind::StalePose);
         w.alerts.on_alert(4, AlertKind::Help);
         w.alerts.on_alert(5, AlertKind::Unreachable);
-        assert_eq!(w.alerts.active().len(), 3, "a repeat is one alert");
+        w.alerts.on_alert(6, AlertKind::Stuck);
+        w.alerts.on_alert(7, AlertKind::Stuck);
+        assert_eq!(w.alerts.active().len(), 5, "a repeat is one alert");
         w.alerts.on_alert(3, AlertKind::PoseRecovered);
+        // `unstuck` ends `stuck`, and so does a new phase.
+        w.alerts.on_alert(6, AlertKind::Unstuck);
+        w.phase(7, &info(Some(TripPhase::Queued)));
         // A phase event that changes nothing (a queue move) keeps help; a new phase ends it.
         w.phase(4, &info(Some(TripPhase::Queued)));
         w.phase(5, &info(None));

@@ -302,6 +302,7 @@ function onEvent(msg) {
       if (t.phase !== before) {
         removeAlert('unreachable', t.number);
         removeAlert('help', t.number);
+        removeAlert('stuck', t.number);
       }
       if (t.phase !== 'at_till') removeAlert('bill_long', t.number);
       if (state.selected === t.number) refreshBillDialog();
@@ -313,6 +314,7 @@ function onEvent(msg) {
       break;
     case 'alert':
       if (msg.kind === 'pose_recovered') removeAlert('stale_pose', msg.trolley);
+      else if (msg.kind === 'unstuck') removeAlert('stuck', msg.trolley);
       else if (msg.kind === 'bill_long') addAlert('bill_long', msg.trolley, state.atTillSince.get(msg.trolley));
       else addAlert(msg.kind, msg.trolley);
       break;
@@ -371,6 +373,7 @@ async function ensureAudit(n) {
 const ALERT_TEXT = {
   stale_pose: (n) => `Trolley ${n}: no position from its device — stopped`,
   unreachable: (n) => `Trolley ${n}: the planner cannot reach its goal`,
+  stuck: (n) => `Trolley ${n}: no progress for 30 s — something stands in its way`,
   help: (n) => `Trolley ${n}: the customer asks for help`,
   bill_long: (n, since) => `Trolley ${n}: bill open at the till for ${duration(Date.now() - since)}`,
 };

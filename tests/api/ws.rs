@@ -11,8 +11,8 @@ use futures::{SinkExt as _, StreamExt as _};
 use serde_json::{Value, json};
 use tillway::domain::demo;
 use tillway::domain::trip::TripPhase;
-use tillway::runtime::fleet::Fleet;
 use tillway::runtime::fleet::world::SEPARATION_M;
+use tillway::runtime::fleet::{AlertKind, Fleet, FleetEvent};
 use tokio::time::{Instant, timeout};
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
@@ -669,6 +669,35 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
             (pair, shelf, person)
         }
     });
+    // Jams that clear again: a trolley without progress for 30 s raises `stuck`. The first few
+    // print the fleet (a passing run still shows where trolleys wait on each other).
+    let stucks = tokio::spawn({
+        let mut events = fleet.subscribe();
+        let fleet = fleet.clone();
+        let done = done.clone();
+        async move {
+            let mut seen = Vec::new();
+            loop {
+                let ev = tokio::select! {
+                    _ = done.cancelled() => return seen,
+                    ev = events.recv() => ev,
+                };
+                match ev {
+                    Ok(FleetEvent::Alert {
+                        trolley,
+                        kind: AlertKind::Stuck,
+                    }) => {
+                        seen.push(trolley);
+                        if seen.len() <= 2 {
+                            eprintln!("trolley {trolley} stuck:\n{}", fleet_dump(&fleet).await);
+                        }
+                    }
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => return seen,
+                    _ => {}
+                }
+            }
+        }
+    });
     let started = Instant::now();
     let mut runs = tokio::task::JoinSet::new();
     for (k, (&n, token)) in tokens.iter().enumerate() {
@@ -734,8 +763,7 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
     let mut tills = std::collections::BTreeSet::new();
     while let Some(r) = runs.join_next().await {
         let Ok((n, phases, till)) = r else {
-            dump_fleet(&fleet).await;
-            panic!("a trolley run failed: {r:?}");
+            panic!("a trolley run failed: {r:?}\n{}", fleet_dump(&fleet).await);
         };
         assert!(in_trip_order(&phases), "trolley {n}: {phases:?}");
         for p in ["to_queue", "at_till", "paid"] {
@@ -759,8 +787,10 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
             break;
         }
         if Instant::now() > end || watcher.is_finished() {
-            dump_fleet(&fleet).await;
-            panic!("not every trolley reached the pickup bay within 300 s of being paid");
+            panic!(
+                "not every trolley reached the pickup bay within 300 s of being paid\n{}",
+                fleet_dump(&fleet).await
+            );
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
@@ -770,20 +800,26 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
         "30 trolleys all sent to one till: {tills:?}"
     );
     let (pair, shelf, person) = watcher.await.expect("no trolley touched anything");
+    let stuck = stucks.await.unwrap();
     eprintln!(
         "30 trolleys paid after {:.0} s, at the pickup bay after {:.0} s; closest: trolleys \
-         {pair:.3} m, shelves {shelf:.3} m, people {person:.3} m; tills used {tills:?}",
+         {pair:.3} m, shelves {shelf:.3} m, people {person:.3} m; tills used {tills:?}; \
+         stuck alerts {stuck:?}",
         paid.as_secs_f64(),
         started.elapsed().as_secs_f64()
     );
 }
 
-/// Prints the whole fleet (to tell a jam from a slow machine when a stress run fails).
-async fn dump_fleet(fleet: &Fleet) {
+/// The whole fleet, one line per trolley and till (to tell a jam from a slow machine when a
+/// stress run fails: it goes into the failure message, which CI shows first).
+async fn fleet_dump(fleet: &Fleet) -> String {
+    use std::fmt::Write;
     let snap = fleet.snapshot().await.unwrap();
+    let mut out = String::new();
     for t in &snap.trolleys {
         let ahead: Vec<_> = t.path.iter().take(3).collect();
-        eprintln!(
+        let _ = writeln!(
+            out,
             "trolley {:2} {:?} till {:?} pos {:?} slot {:?} at ({:.2}, {:.2}) device {} \
              stopped {} path ahead {ahead:?}",
             t.number,
@@ -798,8 +834,13 @@ async fn dump_fleet(fleet: &Fleet) {
         );
     }
     for t in &snap.tills {
-        eprintln!("till {} serving {:?} queue {:?}", t.id, t.serving, t.queue);
+        let _ = writeln!(
+            out,
+            "till {} serving {:?} queue {:?}",
+            t.id, t.serving, t.queue
+        );
     }
+    out
 }
 
 on_both!(closing_a_till_with_a_queue_sends_it_to_the_others);

@@ -84,6 +84,11 @@ pub enum AlertKind {
     PoseRecovered,
     /// No route on the map reaches the trolley's goal.
     Unreachable,
+    /// The trolley has made no progress towards its goal for `STUCK_ALERT_S` (30 s, simulated
+    /// time): a jam, or something standing where it must go.
+    Stuck,
+    /// It makes progress again, reached its goal or got a new one (ends `stuck`).
+    Unstuck,
     /// The customer pressed the trolley's help button.
     Help,
     /// The trolley has stood at its till longer than `TILLWAY_BILL_LONG_MS` (raised by

@@ -26,6 +26,8 @@ use crate::planner::{FieldKind, MovingObstacle, Planner, Step, WaitReason, World
 const STUCK_PROGRESS_M: Real = 0.5;
 /// Without progress for this long the route is planned afresh [s, simulated].
 const STUCK_REPLAN_S: Real = 15.0;
+/// Without progress for this long the trolley raises `stuck` [s, simulated].
+pub const STUCK_ALERT_S: Real = 30.0;
 
 /// What the controller wants a trolley to do. A new `seq` is a new order.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -138,6 +140,9 @@ impl TrolleyTask {
         let mut moving: Vec<MovingObstacle> = Vec::new();
         let mut best_m = Real::INFINITY;
         let mut stuck_s: Real = 0.0;
+        // Since the last progress, across re-plans; and whether `stuck` is raised.
+        let mut still_s: Real = 0.0;
+        let mut stuck_raised = false;
         let stale = Duration::from_millis(cfg.pose_stale_ms);
         loop {
             let scheduled = tokio::select! {
@@ -197,6 +202,8 @@ impl TrolleyTask {
             if replan {
                 best_m = Real::INFINITY;
                 stuck_s = 0.0;
+                still_s = 0.0;
+                self.set_stuck(&mut stuck_raised, false);
             }
             if replan || (!goal_ok && retry == 0) {
                 let was_ok = goal_ok || replan;
@@ -239,8 +246,17 @@ impl TrolleyTask {
                     if d < best_m - STUCK_PROGRESS_M {
                         best_m = d;
                         stuck_s = 0.0;
+                        still_s = 0.0;
+                        self.set_stuck(&mut stuck_raised, false);
+                    } else if planner.arrived() {
+                        still_s = 0.0;
+                        self.set_stuck(&mut stuck_raised, false);
                     } else {
                         stuck_s += dt;
+                        still_s += dt;
+                        if still_s > STUCK_ALERT_S {
+                            self.set_stuck(&mut stuck_raised, true);
+                        }
                         if stuck_s > STUCK_REPLAN_S {
                             stuck_s = 0.0;
                             best_m = d;
@@ -361,6 +377,24 @@ impl TrolleyTask {
                 Instant::now().saturating_duration_since(now),
             );
         }
+    }
+
+    /// Raises `stuck` or ends it (`unstuck`), once per change.
+    fn set_stuck(&self, raised: &mut bool, stuck: bool) {
+        if *raised == stuck {
+            return;
+        }
+        *raised = stuck;
+        let kind = if stuck {
+            tracing::info!(trolley.id = self.number, "no progress towards the goal");
+            AlertKind::Stuck
+        } else {
+            AlertKind::Unstuck
+        };
+        let _ = self.events.send(FleetEvent::Alert {
+            trolley: self.number,
+            kind,
+        });
     }
 
     /// Sets the planner's goal on `map`; publishes the new path. `None` when unreachable, else
