@@ -620,3 +620,78 @@ async fn a_trolley_that_cannot_progress_raises_stuck_until_it_moves_on() {
     assert!(t.pose.x > 8.5, "it moved on: {:?}", t.pose);
     run.stop().await;
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_trolley_without_a_slot_waits_in_its_aisle_and_elsewhere_at_a_waiting_spot() {
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    let starts = aisle_starts(fleet, 6);
+    for (k, p) in starts.iter().enumerate() {
+        fleet.add_trolley(k as u32 + 1, Some(*p)).await.unwrap();
+    }
+    // Trolley 7 checks out in the open floor in front of the tills.
+    let open_floor = [43.0, 20.0];
+    fleet.add_trolley(7, Some(open_floor)).await.unwrap();
+    fleet.close_till(2).await.unwrap();
+    fleet.close_till(3).await.unwrap();
+    let slots = fleet.map().till(1).unwrap().slots.len() as u32;
+    assert_eq!(slots, 5);
+    for n in 1..=7 {
+        let a = fleet.checkout(n, 2).await.unwrap();
+        assert_eq!(a.till, 1);
+        assert_eq!(a.slot.is_some(), n <= slots, "trolley {n}: {a:?}");
+    }
+    let at = |s: &tillway::runtime::fleet::FleetSnapshot, n: u32| {
+        let t = s.trolleys.iter().find(|t| t.number == n).unwrap();
+        [t.pose.x, t.pose.y]
+    };
+    let dist = |a: [Real; 2], b: [Real; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    let s = fleet.snapshot().await.unwrap();
+    // The five with slots are on their way; 6 stays where it shopped; 7 leaves the open floor.
+    for n in 1..=slots {
+        assert!(dist(at(&s, n), starts[n as usize - 1]) > 1.0, "trolley {n}");
+    }
+    assert!(dist(at(&s, 6), starts[5]) < 1e-3, "{:?}", at(&s, 6));
+    assert_eq!(phase_of(&s, 6), Some(TripPhase::ToQueue));
+    let waiting = fleet.map().till(1).unwrap().waiting.clone();
+    let spot = |p: [Real; 2]| {
+        waiting
+            .iter()
+            .map(|w| dist(p, [w.x, w.y]))
+            .fold(Real::INFINITY, Real::min)
+    };
+    assert!(
+        spot(at(&s, 7)) < spot(open_floor) - 1.0,
+        "trolley 7 heads for a waiting spot: {:?}",
+        at(&s, 7)
+    );
+    // Slots free up as the head is served: both get one and reach the till in turn.
+    let cashier = tokio::spawn({
+        let fleet = fleet.clone();
+        async move {
+            loop {
+                let s = fleet.snapshot().await.unwrap();
+                for t in s
+                    .trolleys
+                    .iter()
+                    .filter(|t| t.phase.phase == Some(TripPhase::AtTill))
+                {
+                    let _ = fleet.paid(t.number).await;
+                }
+                tokio::time::sleep(Duration::from_millis(500)).await;
+            }
+        }
+    });
+    until(fleet, 20_000, |s| {
+        [6, 7].iter().all(|&n| {
+            matches!(
+                phase_of(s, n),
+                Some(TripPhase::ToPickup | TripPhase::ReadyForPickup)
+            )
+        })
+    })
+    .await;
+    cashier.abort();
+    run.stop().await;
+}

@@ -109,6 +109,8 @@ enum Target {
     None,
     Free(Point2<Real>),
     Slot(TillId, u32),
+    /// Waiting for a slot of this till where it stands (in an aisle: `MapState::holds_here`).
+    Hold(TillId),
     Waiting(TillId, usize),
     Stop(TillId),
     Pickup(usize),
@@ -345,6 +347,7 @@ impl Controller {
     fn target_for_queue(&mut self, n: u32, till: TillId, slot: Option<u32>) {
         match slot {
             Some(s) => self.set_target(n, Target::Slot(till, s)),
+            None if self.holds_here(n) => self.set_target(n, Target::Hold(till)),
             None => {
                 let spot = self.free_index(
                     |t| matches!(t, Target::Waiting(w, _) if *w == till),
@@ -356,6 +359,17 @@ impl Controller {
                 self.set_target(n, Target::Waiting(till, spot));
             }
         }
+    }
+
+    /// Whether trolley `n` waits for a slot where it stands: in an aisle, where its customer
+    /// shopped, off the ways to and from the tills. Trolleys waiting at spots round the tills
+    /// stood in those ways however the spots were laid out (measured: 300 s jams in front of
+    /// lane 2 and in the exit from till 1 with 30 trolleys in tests/api/ws.rs).
+    fn holds_here(&self, n: u32) -> bool {
+        self.units
+            .get(&n)
+            .and_then(|u| self.board.get(u.h.idx))
+            .is_some_and(|e| self.map.holds_here(e.pos))
     }
 
     /// The lowest spot index no trolley with a `kind` target uses.
@@ -507,6 +521,7 @@ impl Controller {
                 .till(till)
                 .and_then(|g| g.slots.get(s as usize))
                 .map(|&p| (p, c.slot_tolerance_m)),
+            Target::Hold(_) => None,
             Target::Waiting(till, i) => m
                 .till(till)
                 .and_then(|g| pick(&g.waiting, i))
@@ -612,10 +627,9 @@ impl Controller {
                 })
                 .unwrap_or_default();
             for n in unslotted {
-                let ok = self
-                    .units
-                    .get(&n)
-                    .is_some_and(|u| matches!(u.target, Target::Waiting(w, _) if w == t));
+                let ok = self.units.get(&n).is_some_and(
+                    |u| matches!(u.target, Target::Waiting(w, _) | Target::Hold(w) if w == t),
+                );
                 if !ok {
                     self.target_for_queue(n, t, None);
                 }
@@ -861,6 +875,7 @@ impl Controller {
                 _ => Target::None,
             };
             let target = match target {
+                Target::Waiting(t, _) if self.holds_here(n) => Target::Hold(t),
                 Target::Waiting(t, _) => {
                     let i = self.free_index(
                         |x| matches!(x, Target::Waiting(w, _) if *w == t),

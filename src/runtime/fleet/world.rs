@@ -67,9 +67,48 @@ pub struct MapState {
     pub pickup: Vec<Point2<Real>>,
     /// Where free trolleys park.
     pub bay: Vec<Point2<Real>>,
-    /// Points next to the shelves, for shoppers.
+    /// Points next to the shelves, for shoppers (none round the tills: `keep_clear`).
     pub aisles: Vec<Point2<Real>>,
+    /// The shelves (gondolas): a trolley beside one stands in an aisle.
+    gondolas: Vec<Obstacle>,
+    /// Where nobody may wait: every lane's box, the ring round every till's stop, the way into
+    /// every lane.
+    keep_clear: KeepClear,
 }
+
+/// The floor round the tills that waiting trolleys must leave free.
+#[derive(Debug, Clone)]
+struct KeepClear {
+    /// Boxes round every lane, slots and stop (min, max) [m].
+    lanes: Vec<(Point2<Real>, Point2<Real>)>,
+    /// Round every till's stop: centre and radius [m].
+    stops: Vec<(Point2<Real>, Real)>,
+    /// The way into every lane: its last slot and its outward direction.
+    approaches: Vec<(Point2<Real>, Vector2<Real>)>,
+    /// The trolley's radius [m].
+    radius_m: Real,
+}
+
+impl KeepClear {
+    /// Whether a trolley at `p` stands in the lanes, by a stop or in a lane's way in.
+    fn contains(&self, p: Point2<Real>) -> bool {
+        let in_lane = self
+            .lanes
+            .iter()
+            .any(|(lo, hi)| p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y);
+        let by_stop = self.stops.iter().any(|(c, r)| (p - c).norm() < *r);
+        let in_approach = self.approaches.iter().any(|(last, out)| {
+            let d = p - last;
+            let along = d.dot(out);
+            let across = (d - out * along).norm();
+            (0.0..=APPROACH_M).contains(&along) && across <= LANE_HALF_M + self.radius_m
+        });
+        in_lane || by_stop || in_approach
+    }
+}
+
+/// A trolley this close to a shelf stands in an aisle, where a shopper leaves it [m].
+const AISLE_REACH_M: Real = 1.5;
 
 fn pt(xy: [Real; 2]) -> Point2<Real> {
     Point2::new(xy[0], xy[1])
@@ -142,12 +181,6 @@ impl MapState {
             .iter()
             .map(|t| (pt(t.stop), t.clear_radius_m + map.trolley_radius_m + 0.3))
             .collect();
-        let outside = |p: Point2<Real>| {
-            !lanes
-                .iter()
-                .any(|(lo, hi)| p.x >= lo.x && p.x <= hi.x && p.y >= lo.y && p.y <= hi.y)
-                && !stops.iter().any(|(c, r)| (p - c).norm() < *r)
-        };
         // The way into each lane: no spot may stand in it, or trolleys waiting for a slot wall the
         // lane's mouth off from the one whose slot it is (measured: a 300 s jam at till 2).
         let approaches: Vec<(Point2<Real>, Vector2<Real>)> = map
@@ -159,17 +192,14 @@ impl MapState {
                 (slots[slots.len() - 1], lane_out(pt(t.stop), &slots))
             })
             .collect();
-        let clear_of_approaches = |p: Point2<Real>| {
-            approaches.iter().all(|(last, out)| {
-                let d = p - last;
-                let along = d.dot(out);
-                let across = (d - out * along).norm();
-                !((0.0..=APPROACH_M).contains(&along)
-                    && across <= LANE_HALF_M + map.trolley_radius_m)
-            })
+        let keep_clear = KeepClear {
+            lanes,
+            stops,
+            approaches,
+            radius_m: map.trolley_radius_m,
         };
         let allowed = |p: Point2<Real>| {
-            world.clearance_exact(p) >= SPOT_CLEARANCE_M && outside(p) && clear_of_approaches(p)
+            world.clearance_exact(p) >= SPOT_CLEARANCE_M && !keep_clear.contains(p)
         };
         let spacing = cfg.spot_spacing_m.max(2.0 * map.trolley_radius_m + 0.1);
         let mut taken: Vec<Point2<Real>> = Vec::new();
@@ -241,8 +271,8 @@ impl MapState {
             let mut x = prepared.min.x + 1.0;
             while x < prepared.max.x {
                 let p = Point2::new(x, y);
-                let by_shelf = gondolas.iter().any(|g| g.distance(p) < 1.5);
-                if by_shelf && world.clearance_exact(p) >= 0.5 && outside(p) {
+                let by_shelf = gondolas.iter().any(|g| g.distance(p) < AISLE_REACH_M);
+                if by_shelf && world.clearance_exact(p) >= 0.5 && !keep_clear.contains(p) {
                     aisles.push(p);
                 }
                 x += step;
@@ -261,7 +291,18 @@ impl MapState {
             pickup,
             bay,
             aisles,
+            gondolas,
+            keep_clear,
         })
+    }
+
+    /// Whether a trolley at `p` may wait there for a queue slot: it stands in an aisle, beside
+    /// a shelf, where its customer left it to shop, and not round the tills. Elsewhere (on the
+    /// way to the tills, in a lane) it waits at a waiting spot.
+    pub fn holds_here(&self, p: Point2<Real>) -> bool {
+        self.gondolas.iter().any(|g| g.distance(p) < AISLE_REACH_M)
+            && !self.keep_clear.contains(p)
+            && self.world.clearance_exact(p) >= 0.0
     }
 
     /// A till's geometry.
@@ -969,6 +1010,29 @@ mod tests {
             }
         }
         assert!(m.till(0).is_none() && m.till(4).is_none() && m.till(2).is_some());
+    }
+
+    #[test]
+    fn trolleys_wait_for_a_slot_in_the_aisles_but_never_round_the_tills() {
+        let m = MapState::prepare(demo_store(), 1, &FleetConfig::default()).unwrap();
+        // Every aisle point a shopper goes to is a place to wait.
+        assert!(m.aisles.iter().all(|&p| m.holds_here(p)));
+        let p = |x: Real, y: Real| Point2::new(x, y);
+        // Beside a shelf, across the store.
+        for q in [p(7.0, 10.0), p(27.0, 30.0), p(39.5, 12.0)] {
+            assert!(m.holds_here(q), "{q:?}");
+        }
+        // In the open between the shelves and the tills (where the waiting spots stand), in a
+        // lane, by a stop, in the way into a lane even beside a shelf, inside a shelf.
+        for q in [
+            p(43.0, 20.0),
+            p(52.5, 10.0),
+            p(57.5, 31.0),
+            p(46.8, 20.0),
+            p(5.5, 10.0),
+        ] {
+            assert!(!m.holds_here(q), "{q:?}");
+        }
     }
 
     #[test]
