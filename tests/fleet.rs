@@ -695,3 +695,50 @@ async fn a_trolley_without_a_slot_waits_in_its_aisle_and_elsewhere_at_a_waiting_
     cashier.abort();
     run.stop().await;
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_trolley_walled_in_by_standing_trolleys_plans_round_them() {
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    // Trolley 1 shops in the aisle between gondolas 1 and 3 (x 6–10, y 5–15); its way to the
+    // tills leads north out of the aisle, and seven parked trolleys stand across it, 5 cm apart.
+    fleet.add_trolley(1, Some([8.0, 12.0])).await.unwrap();
+    let wall: Vec<[Real; 2]> = (0..7).map(|k| [6.3 + 0.55 * k as Real, 13.5]).collect();
+    for (k, p) in wall.iter().enumerate() {
+        fleet.add_trolley(10 + k as u32, Some(*p)).await.unwrap();
+    }
+    let a = fleet.checkout(1, 3).await.unwrap();
+    let path = fleet.trolley(1).await.unwrap().path;
+    assert!(
+        path.first().is_some_and(|p| p[1] > 13.5),
+        "the map's route leads north through the wall: {path:?}"
+    );
+    // Stuck behind the wall, it plans round the standing trolleys: out of the aisle's south
+    // end and round the gondola, to its queue.
+    until(fleet, 3_000, |s| {
+        matches!(
+            phase_of(s, 1),
+            Some(TripPhase::Queued | TripPhase::ToTill | TripPhase::AtTill)
+        )
+    })
+    .await;
+    let s = fleet.snapshot().await.unwrap();
+    assert_eq!(
+        s.trolleys
+            .iter()
+            .find(|t| t.number == 1)
+            .unwrap()
+            .phase
+            .till,
+        Some(a.till)
+    );
+    for (k, p) in wall.iter().enumerate() {
+        let t = s
+            .trolleys
+            .iter()
+            .find(|t| t.number == 10 + k as u32)
+            .unwrap();
+        assert_eq!([t.pose.x, t.pose.y], *p, "the wall stood still");
+    }
+    run.stop().await;
+}

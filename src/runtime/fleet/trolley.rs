@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use nalgebra::{Point2, Vector2};
-use tokio::sync::{broadcast, mpsc, watch};
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio::time::{Instant, MissedTickBehavior, interval};
 use tokio_util::sync::CancellationToken;
 
@@ -20,6 +20,8 @@ use super::events::{AlertKind, DriveMode, FleetEvent, Pose, TrolleyEvent, Waypoi
 use super::stats::TickStats;
 use super::world::{Board, MapState, Move, People};
 use crate::geometry::Real;
+use crate::geometry::shape::Obstacle;
+use crate::planner::world::StaticWorld;
 use crate::planner::{FieldKind, MovingObstacle, Planner, Step, WaitReason, WorldView};
 
 /// Progress towards the goal smaller than this does not count [m].
@@ -28,6 +30,25 @@ const STUCK_PROGRESS_M: Real = 0.5;
 const STUCK_REPLAN_S: Real = 15.0;
 /// Without progress for this long the trolley raises `stuck` [s, simulated].
 pub const STUCK_ALERT_S: Real = 30.0;
+/// A stuck trolley plans round the trolleys standing this close to it [m].
+const DETOUR_RANGE_M: Real = 10.0;
+/// Slower than this a trolley counts as standing [m/s].
+const STANDING_MPS: Real = 0.05;
+/// A detour is followed on its own floor (the map plus the standing trolleys) this long; then
+/// the map's floor again, where the trolleys that stood may have gone [s, simulated].
+const DETOUR_S: Real = 20.0;
+
+/// The floor of a detour: the map's with the trolleys that stood in the way as discs.
+struct Detour {
+    world: Arc<StaticWorld>,
+    left_s: Real,
+}
+
+/// A planned detour: its floor and its route; `None` when there is no way round.
+type DetourAnswer = Option<(Arc<StaticWorld>, Vec<Point2<Real>>)>;
+
+/// A detour being planned off the tick: for which order, and its answer.
+type PendingDetour = (u64, oneshot::Receiver<DetourAnswer>);
 
 /// What the controller wants a trolley to do. A new `seq` is a new order.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -143,6 +164,8 @@ impl TrolleyTask {
         // Since the last progress, across re-plans; and whether `stuck` is raised.
         let mut still_s: Real = 0.0;
         let mut stuck_raised = false;
+        let mut detour: Option<Detour> = None;
+        let mut pending: Option<PendingDetour> = None;
         let stale = Duration::from_millis(cfg.pose_stale_ms);
         loop {
             let scheduled = tokio::select! {
@@ -204,6 +227,34 @@ impl TrolleyTask {
                 stuck_s = 0.0;
                 still_s = 0.0;
                 self.set_stuck(&mut stuck_raised, false);
+                detour = None;
+                pending = None;
+            }
+            // A detour planned off the tick: follow it if it is still for this order.
+            if let Some((for_seq, rx)) = pending.as_mut() {
+                match rx.try_recv() {
+                    Ok(answer) => {
+                        if *for_seq == goal.seq
+                            && let (Some((world, route)), Some((g, tol))) = (answer, goal.target)
+                        {
+                            planner.follow(g, tol, route);
+                            self.publish_path(&planner);
+                            detour = Some(Detour {
+                                world,
+                                left_s: DETOUR_S,
+                            });
+                        }
+                        pending = None;
+                    }
+                    Err(oneshot::error::TryRecvError::Empty) => {}
+                    Err(oneshot::error::TryRecvError::Closed) => pending = None,
+                }
+            }
+            if let Some(d) = detour.as_mut() {
+                d.left_s -= dt;
+                if d.left_s <= 0.0 {
+                    detour = None;
+                }
             }
             if replan || (!goal_ok && retry == 0) {
                 let was_ok = goal_ok || replan;
@@ -236,8 +287,9 @@ impl TrolleyTask {
                     dt,
                     &mut moving,
                 );
+                let floor = if gated { &map.through } else { &map.world };
                 let view = WorldView {
-                    statics: if gated { &map.through } else { &map.world },
+                    statics: detour.as_ref().map_or(floor, |d| &*d.world),
                     moving: &moving,
                 };
                 // No progress for a while (an oscillation, a jam): plan the route afresh.
@@ -257,11 +309,23 @@ impl TrolleyTask {
                         if still_s > STUCK_ALERT_S {
                             self.set_stuck(&mut stuck_raised, true);
                         }
-                        if stuck_s > STUCK_REPLAN_S {
+                        if stuck_s > STUCK_REPLAN_S && pending.is_none() {
                             stuck_s = 0.0;
                             best_m = d;
-                            let way = self.apply_goal(&mut planner, &map, &goal);
-                            (goal_ok, gated) = (way.is_some(), way == Some(true));
+                            // The route guide sees the map only: a way it keeps choosing may
+                            // be blocked by trolleys standing in it. Plan round those.
+                            let standing =
+                                self.board
+                                    .standing(self.idx, here, DETOUR_RANGE_M, STANDING_MPS);
+                            if standing.is_empty() {
+                                let way = self.apply_goal(&mut planner, &map, &goal);
+                                (goal_ok, gated) = (way.is_some(), way == Some(true));
+                            } else {
+                                pending = Some((
+                                    goal.seq,
+                                    plan_detour(&map, gated, &cfg, here, g, standing),
+                                ));
+                            }
                         }
                     }
                 }
@@ -379,6 +443,17 @@ impl TrolleyTask {
         }
     }
 
+    /// Publishes the planner's route as the path ahead.
+    fn publish_path(&self, planner: &Planner) {
+        let points: Vec<[Real; 2]> = planner.route().iter().map(|p| [p.x, p.y]).collect();
+        self.live
+            .send_modify(|l| l.path = Arc::from(points.clone()));
+        let _ = self.events.send(FleetEvent::Path {
+            trolley: self.number,
+            points,
+        });
+    }
+
     /// Raises `stuck` or ends it (`unstuck`), once per change.
     fn set_stuck(&self, raised: &mut bool, stuck: bool) {
         if *raised == stuck {
@@ -413,13 +488,7 @@ impl TrolleyTask {
         };
         match set {
             Ok(()) => {
-                let points: Vec<[Real; 2]> = planner.route().iter().map(|p| [p.x, p.y]).collect();
-                self.live
-                    .send_modify(|l| l.path = Arc::from(points.clone()));
-                let _ = self.events.send(FleetEvent::Path {
-                    trolley: self.number,
-                    points,
-                });
+                self.publish_path(planner);
                 Some(gated)
             }
             Err(e) => {
@@ -428,6 +497,42 @@ impl TrolleyTask {
             }
         }
     }
+}
+
+/// Plans, on a blocking thread, a route from `from` to `to` on the map's floor (`through` when
+/// `gated`) with a trolley-sized disc at every point of `standing`; answers the floor and the
+/// route, or `None` when there is no way round. Standing trolleys on the goal itself are left
+/// out: the goal is reached when they go. A rebuild of the route graph costs milliseconds (a
+/// second in a debug build), so only a trolley that is stuck asks for one.
+fn plan_detour(
+    map: &Arc<MapState>,
+    gated: bool,
+    cfg: &FleetConfig,
+    from: Point2<Real>,
+    to: Point2<Real>,
+    standing: Vec<Point2<Real>>,
+) -> oneshot::Receiver<DetourAnswer> {
+    let (tx, rx) = oneshot::channel();
+    let map = map.clone();
+    let planner_cfg = cfg.planner.clone();
+    tokio::task::spawn_blocking(move || {
+        let floor = if gated { &map.through } else { &map.world };
+        let r = floor.radius_m();
+        let mut obstacles = floor.obstacles().to_vec();
+        obstacles.extend(
+            standing
+                .iter()
+                .filter(|p| (*p - to).norm() > 2.0 * r)
+                .filter_map(|p| Obstacle::circle([p.x, p.y], r).ok()),
+        );
+        let world = StaticWorld::new(floor.min(), floor.max(), obstacles, r, &planner_cfg);
+        let answer = world
+            .route()
+            .route(&world, from, to)
+            .map(|route| (Arc::new(world), route));
+        let _ = tx.send(answer);
+    });
+    rx
 }
 
 /// The runtime's own last check of a step `here → to`: it may not end touching a shelf, a wall,

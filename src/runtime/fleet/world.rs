@@ -514,6 +514,27 @@ impl Board {
             .clone()
     }
 
+    /// Where the other trolleys within `range` of `at` stand that move slower than
+    /// `standing_mps` (a device-driven one on its way: its waypoint and its trail) [m].
+    pub fn standing(
+        &self,
+        me: usize,
+        at: Point2<Real>,
+        range: Real,
+        standing_mps: Real,
+    ) -> Vec<Point2<Real>> {
+        let v = self.entries.read().unwrap_or_else(|p| p.into_inner());
+        let mut out = Vec::new();
+        for (i, e) in v.iter().enumerate() {
+            if i == me || (e.pos - at).norm() > range || e.vel.norm() >= standing_mps {
+                continue;
+            }
+            out.push(e.pos);
+            out.extend(e.trail.filter(|t| (t - e.pos).norm() > TRAIL_MIN_M));
+        }
+        out
+    }
+
     /// Pushes the other trolleys within `range` of `at` onto `out`, as moving obstacles
     /// predicted `dt_s` ahead. A device-driven trolley on its way to its waypoint is pushed
     /// twice: at the waypoint, moving with its velocity, and standing at its last reported
@@ -746,6 +767,43 @@ mod tests {
             step(Point2::new(1.0, 0.0), Point2::new(1.2, 0.0), false),
             0.25
         ));
+    }
+
+    #[test]
+    fn standing_trolleys_are_the_slow_ones_in_range_with_their_trails() {
+        let board = Board::default();
+        let me = board.insert(entry(1, 0.0, 0.0));
+        let parked = board.insert(entry(2, 2.0, 0.0));
+        let far = board.insert(entry(3, 20.0, 0.0));
+        let moving = board.insert(entry(4, 0.0, 2.0));
+        let device = board.insert(entry(5, 0.0, -2.0));
+        board.set(moving, Point2::new(0.0, 2.0), Vector2::new(0.5, 0.0));
+        // A device stepping slowly: its waypoint and its trail both stand in the way.
+        let slow = Move {
+            from: Point2::new(0.0, -2.0),
+            to: Point2::new(0.0, -2.02),
+            vel: Vector2::new(0.0, -0.02),
+            device: true,
+        };
+        assert!(board.try_move(device, slow, 0.25));
+        let got = board.standing(me, Point2::new(0.0, 0.0), 10.0, 0.05);
+        assert_eq!(
+            got,
+            vec![
+                Point2::new(2.0, 0.0),
+                Point2::new(0.0, -2.02),
+                Point2::new(0.0, -2.0)
+            ]
+        );
+        assert!(
+            board
+                .standing(parked, Point2::new(2.0, 0.0), 1.0, 0.05)
+                .is_empty()
+        );
+        assert_eq!(
+            board.standing(me, Point2::new(20.0, 0.0), 1.0, 0.05),
+            vec![board.get(far).unwrap().pos]
+        );
     }
 
     #[test]
