@@ -345,20 +345,27 @@ impl Controller {
     }
 
     fn target_for_queue(&mut self, n: u32, till: TillId, slot: Option<u32>) {
-        match slot {
-            Some(s) => self.set_target(n, Target::Slot(till, s)),
-            None if self.holds_here(n) => self.set_target(n, Target::Hold(till)),
-            None => {
-                let spot = self.free_index(
-                    |t| matches!(t, Target::Waiting(w, _) if *w == till),
-                    |t| match t {
-                        Target::Waiting(_, i) => Some(*i),
-                        _ => None,
-                    },
-                );
-                self.set_target(n, Target::Waiting(till, spot));
-            }
+        let target = match slot {
+            Some(s) => Target::Slot(till, s),
+            None => self.wait_target(n, till),
+        };
+        self.set_target(n, target);
+    }
+
+    /// Where trolley `n` waits for a slot of `till`: where it stands if it may
+    /// (`holds_here`), else at the lowest waiting spot of the till no other trolley is given.
+    fn wait_target(&self, n: u32, till: TillId) -> Target {
+        if self.holds_here(n) {
+            return Target::Hold(till);
         }
+        let spot = self.free_index(
+            |t| matches!(t, Target::Waiting(w, _) if *w == till),
+            |t| match t {
+                Target::Waiting(_, i) => Some(*i),
+                _ => None,
+            },
+        );
+        Target::Waiting(till, spot)
     }
 
     /// Whether trolley `n` waits for a slot where it stands: in an aisle, where its customer
@@ -875,17 +882,7 @@ impl Controller {
                 _ => Target::None,
             };
             let target = match target {
-                Target::Waiting(t, _) if self.holds_here(n) => Target::Hold(t),
-                Target::Waiting(t, _) => {
-                    let i = self.free_index(
-                        |x| matches!(x, Target::Waiting(w, _) if *w == t),
-                        |x| match x {
-                            Target::Waiting(_, i) => Some(*i),
-                            _ => None,
-                        },
-                    );
-                    Target::Waiting(t, i)
-                }
+                Target::Waiting(t, _) => self.wait_target(n, t),
                 Target::Pickup(_) => {
                     let i = self.free_index(
                         |x| matches!(x, Target::Pickup(_)),

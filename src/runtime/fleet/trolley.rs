@@ -295,12 +295,12 @@ impl TrolleyTask {
                 // No progress for a while (an oscillation, a jam): plan the route afresh.
                 if let Some((g, _)) = goal.target {
                     let d = (g - here).norm();
-                    if d < best_m - STUCK_PROGRESS_M {
-                        best_m = d;
-                        stuck_s = 0.0;
-                        still_s = 0.0;
-                        self.set_stuck(&mut stuck_raised, false);
-                    } else if planner.arrived() {
+                    let progressed = d < best_m - STUCK_PROGRESS_M;
+                    if progressed || planner.arrived() {
+                        if progressed {
+                            best_m = d;
+                            stuck_s = 0.0;
+                        }
                         still_s = 0.0;
                         self.set_stuck(&mut stuck_raised, false);
                     } else {

@@ -110,6 +110,11 @@ impl KeepClear {
 /// A trolley this close to a shelf stands in an aisle, where a shopper leaves it [m].
 const AISLE_REACH_M: Real = 1.5;
 
+/// Whether `p` lies beside one of the `gondolas`: in an aisle.
+fn beside_shelf(gondolas: &[Obstacle], p: Point2<Real>) -> bool {
+    gondolas.iter().any(|g| g.distance(p) < AISLE_REACH_M)
+}
+
 fn pt(xy: [Real; 2]) -> Point2<Real> {
     Point2::new(xy[0], xy[1])
 }
@@ -204,10 +209,7 @@ impl MapState {
         let spacing = cfg.spot_spacing_m.max(2.0 * map.trolley_radius_m + 0.1);
         let mut taken: Vec<Point2<Real>> = Vec::new();
         // Waiting spots stand as far apart as parking spots: room to pass between them.
-        let grid = Vector2::new(
-            (2.0 * map.trolley_radius_m + LOT_PASS_M).max(spacing),
-            (2.0 * map.trolley_radius_m + LOT_PASS_M).max(spacing),
-        );
+        let grid = Vector2::repeat((2.0 * map.trolley_radius_m + LOT_PASS_M).max(spacing));
         let spots = |center: Point2<Real>, n: usize, taken: &mut Vec<Point2<Real>>| {
             let out = spots_near(&world, center, n, grid, spacing, &allowed, taken, false);
             taken.extend(out.iter().copied());
@@ -271,8 +273,10 @@ impl MapState {
             let mut x = prepared.min.x + 1.0;
             while x < prepared.max.x {
                 let p = Point2::new(x, y);
-                let by_shelf = gondolas.iter().any(|g| g.distance(p) < AISLE_REACH_M);
-                if by_shelf && world.clearance_exact(p) >= 0.5 && !keep_clear.contains(p) {
+                if beside_shelf(&gondolas, p)
+                    && world.clearance_exact(p) >= 0.5
+                    && !keep_clear.contains(p)
+                {
                     aisles.push(p);
                 }
                 x += step;
@@ -300,7 +304,7 @@ impl MapState {
     /// a shelf, where its customer left it to shop, and not round the tills. Elsewhere (on the
     /// way to the tills, in a lane) it waits at a waiting spot.
     pub fn holds_here(&self, p: Point2<Real>) -> bool {
-        self.gondolas.iter().any(|g| g.distance(p) < AISLE_REACH_M)
+        beside_shelf(&self.gondolas, p)
             && !self.keep_clear.contains(p)
             && self.world.clearance_exact(p) >= 0.0
     }
