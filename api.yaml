@@ -100,10 +100,24 @@ paths:
       security: []
       responses:
         "200":
-          description: The OpenAPI document.
+          description: |
+            This OpenAPI 3.1 document, as YAML (`Content-Type: application/yaml`): the text the
+            server was built with. The schema describes the parsed document, an object.
           content:
             application/yaml:
-              schema: { type: string }
+              schema:
+                type: object
+                required: [openapi, info, paths]
+                properties:
+                  openapi: { type: string, pattern: "^3\\.1\\." }
+                  info:
+                    type: object
+                    required: [title, version]
+                    properties:
+                      title: { type: string }
+                      version: { type: string }
+                  paths: { type: object }
+                  components: { type: object }
         "503": { $ref: "#/components/responses/Unavailable" }
 
   /api/v1/trolleys:
@@ -540,12 +554,48 @@ paths:
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
+  /api/v1/trolleys/{n}/collect:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [bills]
+      summary: The customer took the trolley at the pickup bay; it drives back to the trolley bay.
+      description: |
+        Issue 13. The trolley's `collected` button (the trolley socket's `button` message does
+        exactly this), its scanner, a cashier or an admin. The trip goes from `ready_for_pickup`
+        to `released`, the trolley is given a free spot of the trolley bay (spots far enough
+        apart that two parked trolleys never come closer than the trolley margin; a spot is
+        never given to two trolleys) and drives itself there (`returning`), then stands on it
+        (`parked`). A released trolley that finds every spot held stays `released` where it is
+        until one frees. `released`, `returning` and `parked` are free for the next customer: a
+        checkout starts a new trip. Collecting again (a retry, or a second press) changes
+        nothing and answers 200 with `already_collected: true` and where the trolley is now
+        (`released`, `returning` or `parked`). A trolley in any other phase (still shopping, at
+        its till, on its way to the pickup bay, free without a trip) is 409, the `detail` naming
+        its phase.
+      operationId: collect
+      x-roles: [admin, cashier, scanner, trolley]
+      x-trolley-bound: true
+      responses:
+        "200":
+          description: Collected (or already collected); where the trolley is now.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Collected" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
   /api/v1/simulations:
     post:
       tags: [planner]
       summary: Run the planner on a scenario (admin, cashier).
       description: |
-        The body is a scenario in the format of `shared/scenarios/FORMAT.md` (as read by
+        The body is a scenario in the format of `tests/scenarios/FORMAT.md` (as read by
         `tillway simulate`); the answer is its Result. With `Accept: image/svg+xml` the answer is
         the figure instead: the floor, the obstacles (moving ones with their tracks), the path
         coloured by time, the goals, and the first leg's potential field.
@@ -603,11 +653,14 @@ paths:
       summary: Replace the store map (admin).
       description: |
         Validated first (bounds a finite box; fixtures simple polygons or circles inside the
-        bounds; till stops, queue slots and places in free space with room for a trolley; ids
-        unique): a refused map is 422 whose `detail` names the element and the reason, e.g.
-        ``fixture `gondola-3`: polygon is self-intersecting``. An accepted map is stored as the
-        next version (the old ones are kept) and becomes current at once; planning tasks switch
-        to it at their next step. The database seeds the demo store as version 1.
+        bounds; the trolley profile within its bounds; till stops, queue slots and places in
+        free space with room for a trolley; ids unique), then checked as the fleet will plan on
+        it, with the server's overrides of the trolley profile (see `TrolleyProfile`): a refused
+        map is 422 whose `detail` names the element or the field and the reason, e.g.
+        ``fixture `gondola-3`: polygon is self-intersecting`` or ``trolley.brake_mps2: 0 is not
+        a positive number: …``, and the current map stays as it was. An accepted map is stored
+        as the next version (the old ones are kept) and becomes current at once; planning tasks
+        switch to it at their next step. The database seeds the demo store as version 1.
       operationId: putMap
       x-roles: [admin]
       requestBody:
@@ -627,7 +680,15 @@ paths:
         "409": { $ref: "#/components/responses/Conflict" }
         "413": { $ref: "#/components/responses/TooLarge" }
         "415": { $ref: "#/components/responses/UnsupportedMediaType" }
-        "422": { $ref: "#/components/responses/Invalid" }
+        "422":
+          description: |
+            The map, or its trolley profile with the server's overrides, cannot work; nothing
+            is stored. `detail` begins with the element (``place `pickup-bay`: …``) or the
+            profile's field (``trolley.shelf_margin_m: …``; a field the server's settings
+            override says so) and says why. A body of the wrong types is 422 too.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/map.svg:
@@ -775,7 +836,8 @@ paths:
       summary: Trolley n's onboard computer (WebSocket; its own trolley token only).
       description: |
         JSON text frames, each with a `type`. On connect the server sends the trolley's current
-        `phase` and its latest `waypoint` (if any), then each new waypoint (latest wins: a slow
+        `phase` (every field `null` while the trolley is free, i.e. has no trip: see
+        `WsTripPhase`) and its latest `waypoint` (if any), then each new waypoint (latest wins: a slow
         trolley skips stale ones, it never gets a backlog) and its `phase`, `call`, `stop` and
         `resume` events in order; when its event stream lags, the missed events are replaced by
         its current `phase`. `t_ms` is milliseconds since the fleet started; `t_us` is when the
@@ -788,7 +850,30 @@ paths:
         previous one; at most 64 items, `ttl_ms` default 1000, at most 10000) and `button`:
         `checkout` does what `POST /api/v1/trolleys/{n}/checkout` does (the trip's answer comes
         as `phase` events; a refusal as an `error`), `help` raises a `help` alert on every
-        dashboard. A message the server cannot use is answered `{"type":"error","detail"}`.
+        dashboard, `collected` (the customer took the trolley at the pickup bay) does what
+        `POST /api/v1/trolleys/{n}/collect` does (`phase` events `released`, `returning`,
+        `parked`; a refusal as an `error`). A message the server cannot use is answered
+        `{"type":"error","detail"}`.
+
+        Protocol 2 (clock, stamped poses, timed plans). After the first `phase` and `waypoint`,
+        and every 5 s, the server sends `clock` with its clock (`server_ms`, milliseconds since
+        the fleet started, the clock of every `t_ms` it sends). A device that answers with a
+        `clock` of its own (the `server_ms` echoed, and its clock then, `device_ms`) speaks
+        protocol 2 from that answer on: the server estimates `clock_offset_ms` = device clock −
+        server clock from the answer with the shortest round trip of the last eight (NTP style:
+        `device_ms − (server_ms + rtt/2)`, within `rtt/2` of the truth), and every later
+        `waypoint` carries it and `plan`, the next 1–2 s of the trolley's plan as points
+        `{t_ms, x, y}` on the server's clock, one per planning tick, the waypoint's own `x`, `y`
+        first at `t_ms` + one tick. A device converts by `t_device = t_ms + clock_offset_ms`,
+        follows the plan smoothly and rides through a short gap in messages on it. Its `pose`
+        may then carry `t_ms`, its own clock when it measured the pose: the server converts it
+        and predicts where the trolley is now from that pose and its velocity (at most 1 s
+        ahead). A stamp up to 250 ms after the pose arrived counts as its arrival (the
+        estimate's error); one later than that, or more than 2 s before it arrived, and any
+        stamp before the first answer, is ignored (the pose counts as measured when it came).
+        An answer that echoes none of the socket's last four `clock` messages is answered with
+        an `error`. A protocol-1 device never answers: its waypoints have no `plan` and no
+        `clock_offset_ms`, exactly as before, and it may ignore `clock`.
 
         Limits: messages larger than `TILLWAY_WS_MAX_MESSAGE_BYTES` close the socket with 1009;
         more than `TILLWAY_WS_MESSAGES_PER_S` per second (bursts of twice as many) with 1008.
@@ -818,9 +903,15 @@ paths:
         - direction: server
           schema: { $ref: "#/components/schemas/WsError" }
           example: { type: error, detail: "obstacle 0: radius_m must be above 0 and at most 5" }
+        - direction: server
+          schema: { $ref: "#/components/schemas/WsClock" }
+          example: { type: clock, server_ms: 1200 }
         - direction: client
           schema: { $ref: "#/components/schemas/WsPose" }
           example: { type: pose, x: 10.4, y: 3.1, heading_rad: 1.57, speed_mps: 0.8 }
+        - direction: client
+          schema: { $ref: "#/components/schemas/WsClockAnswer" }
+          example: { type: clock, server_ms: 1200, device_ms: 988856 }
         - direction: client
           schema: { $ref: "#/components/schemas/WsObstacles" }
           example: { type: obstacles, items: [{ x: 12.0, y: 3.5, vx: -0.4, vy: 0.0, radius_m: 0.3, ttl_ms: 500 }] }
@@ -1164,6 +1255,63 @@ paths:
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
+  # --- Receipts (engineer "receipts", issue 13) ---
+  /api/v1/bills/{id}/receipt:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: Bill id.
+        schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+    get:
+      tags: [live]
+      summary: A paid bill's receipt, as HTML for an 80 mm roll or as 42-column text (staff).
+      description: |
+        The store's name, address and VAT number (`TILLWAY_STORE_*`), the receipt number (one
+        sequence per store, from 1, with no gap and no repeat, taken in the payment's own
+        transaction), the date and time in `TILLWAY_STORE_TIME_ZONE`, the lines as sold (voided
+        units are gone), the total, VAT per rate (net, VAT, gross: the bill's `vat`), the
+        method, tendered and change, and who took the payment.
+
+        The format follows `Accept`: the type with the higher quality wins (the most specific
+        matching range counts: `text/html` over `text/*` over `*/*`). On a tie — `*/*`,
+        `text/*`, or no `Accept` at all — it is `text/plain`. A browser names `text/html` and
+        gets the page. Neither type acceptable: 406.
+
+        `text/html` is one self-contained page (`@page { size: 80mm auto }`, monospaced, no
+        external assets) with a Print button; its inline style and script run under the
+        response's own `Content-Security-Policy` nonce. `text/plain` has lines of at most 42
+        characters, each ending in a newline.
+      operationId: getBillReceipt
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: "The receipt (`Vary: Accept`, `Cache-Control: no-store`)."
+          headers:
+            Vary:
+              schema: { type: string, const: accept }
+          content:
+            text/html:
+              schema: { type: string }
+            text/plain:
+              schema: { type: string }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "406":
+          description: "`Accept` allows neither `text/html` nor `text/plain`."
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
+        "409":
+          description: The bill is not paid yet, so it has no receipt.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
   # --- Cashier login, accounts and token rotation (issue 6) ---
   /api/v1/sessions:
     post:
@@ -1372,8 +1520,13 @@ components:
         created: { type: boolean }
     StoreMap:
       type: object
-      description: A store floor (`geometry::store_map::StoreMap`); frame x east, y north, metres.
-      required: [name, bounds, trolley_radius_m, fixtures, tills, places]
+      description: |
+        A store floor (`geometry::store_map::StoreMap`); frame x east, y north, metres.
+        `trolley`, the trolleys' profile, may be left out, as may any of its fields: each takes
+        its default, so a map from before the profile keeps its meaning. Such a map gives the
+        footprint radius as `trolley_radius_m`; it is read as `trolley.radius_m` and never
+        written (both given with different values: 422).
+      required: [name, bounds, fixtures, tills, places]
       properties:
         name: { type: string }
         bounds:
@@ -1381,7 +1534,13 @@ components:
           items: { $ref: "#/components/schemas/XY" }
           minItems: 2
           maxItems: 2
-        trolley_radius_m: { type: number }
+        trolley: { $ref: "#/components/schemas/TrolleyProfile" }
+        trolley_radius_m:
+          type: number
+          exclusiveMinimum: 0
+          maximum: 1
+          deprecated: true
+          description: "The old name of `trolley.radius_m` [m]: accepted, never written."
         fixtures:
           type: array
           items:
@@ -1427,11 +1586,63 @@ components:
     MapVersion:
       type: object
       additionalProperties: false
-      required: [version, created_ms, map]
+      required: [version, created_ms, map, trolley_in_effect]
       properties:
         version: { type: integer, minimum: 1, description: "1 for the first map, +1 per PUT." }
         created_ms: { type: integer, description: "When it was stored [unix ms]." }
-        map: { $ref: "#/components/schemas/StoreMap" }
+        map:
+          description: The map as stored, its `trolley` profile in full (defaults filled in).
+          allOf:
+            - $ref: "#/components/schemas/StoreMap"
+            - type: object
+              required: [trolley]
+              not: { required: [trolley_radius_m] }
+              properties:
+                trolley: { $ref: "#/components/schemas/TrolleyProfileInFull" }
+        trolley_in_effect:
+          description: |
+            The profile the trolleys drive with: `map.trolley` with the server's overrides
+            (`TILLWAY_TROLLEY_*`, docs/configuration.md) in place of the map's values.
+          $ref: "#/components/schemas/TrolleyProfileInFull"
+    TrolleyProfile:
+      type: object
+      additionalProperties: false
+      description: |
+        What the store's trolleys are (`geometry::store_map::TrolleyProfile`): footprint,
+        limits, pose quality and the room they keep. A field left out takes its default. The
+        bounds are checked field by field, and then against the floor, with
+        `need = radius_m + shelf_margin_m + 2·pose_sigma_m`: a trolley keeping `need` from
+        every fixture and wall must come within 0.3 m of every till's stop and 0.25 m of every
+        queue slot, and find a way to each and to the pickup bay from the trolley bay; two
+        trolleys on neighbouring places of a queue (stop, slot 1, slot 2, …) must be
+        `2·radius_m + trolley_margin_m + 4·pose_sigma_m` apart (both poses uncertain). A field
+        that breaks either is 422 naming it (`trolley.shelf_margin_m: …`).
+      properties:
+        radius_m:
+          { type: number, exclusiveMinimum: 0, maximum: 1, default: 0.25, description: "Radius of the disc footprint [m]; till stops, queue slots and places leave room for it." }
+        max_speed_mps:
+          { type: number, exclusiveMinimum: 0, default: 1.0, description: "Top speed [m/s]." }
+        accel_mps2:
+          { type: number, exclusiveMinimum: 0, default: 1.0, description: "Acceleration limit [m/s²]." }
+        brake_mps2:
+          { type: number, exclusiveMinimum: 0, default: 1.2, description: "Braking limit [m/s²]." }
+        pose_latency_ms:
+          { type: integer, minimum: 0, maximum: 2000, default: 150, description: "Expected latency of a device's pose, from measuring to the server acting on it [ms]." }
+        pose_sigma_m:
+          { type: number, minimum: 0, maximum: 2, default: 0.02, description: "Standard deviation of a device's pose [m]; every margin grows by twice it." }
+        shelf_margin_m:
+          { type: number, minimum: 0, maximum: 2, default: 0.10, description: "Room kept from shelves and walls [m]." }
+        trolley_margin_m:
+          { type: number, minimum: 0, maximum: 2, default: 0.10, description: "Room kept from other trolleys [m]." }
+        person_margin_m:
+          { type: number, minimum: 0, maximum: 2, default: 0.30, description: "Room kept from people [m]." }
+    TrolleyProfileInFull:
+      description: A trolley profile as the server writes it, every field given.
+      allOf:
+        - $ref: "#/components/schemas/TrolleyProfile"
+        - required:
+            [radius_m, max_speed_mps, accel_mps2, brake_mps2, pose_latency_ms, pose_sigma_m,
+             shelf_margin_m, trolley_margin_m, person_margin_m]
     XY:
       type: array
       description: "`[x, y]` in metres (store frame: x east, y north)."
@@ -1444,7 +1655,7 @@ components:
       minProperties: 1
     Scenario:
       type: object
-      description: A planner scenario (`shared/scenarios/FORMAT.md`, version 1).
+      description: A planner scenario (`tests/scenarios/FORMAT.md`, version 2; version 1 files, without `max_accel` and `clearance`, keep their meaning).
       required: [name, bounds, dt, max_time_s, trolley, goals]
       properties:
         name: { type: string }
@@ -1463,6 +1674,18 @@ components:
             start: { $ref: "#/components/schemas/XY" }
             radius: { type: number }
             max_speed: { type: number }
+            max_accel:
+              type: number
+              exclusiveMinimum: 0
+              description: >-
+                Version 2: the acceleration limit [m/s²]; every step keeps |v_k − v_{k−1}| ≤
+                max_accel·dt, starting from rest. Absent: no limit (an ideal point mass).
+            clearance:
+              type: number
+              minimum: 0
+              description: >-
+                Version 2: the margin the trolley keeps from every obstacle and wall [m].
+                Absent: 0.
         goals:
           type: array
           items:
@@ -1661,6 +1884,7 @@ components:
             payment_id: { type: string }
             amount_minor: { type: integer }
             method: { type: string }
+            actor: { $ref: "#/components/schemas/Actor" }
     Checkout:
       type: object
       additionalProperties: false
@@ -1697,6 +1921,7 @@ components:
             payment_id: { type: string }
             amount_minor: { type: integer }
             method: { type: string }
+            actor: { $ref: "#/components/schemas/Actor" }
         trip: { $ref: "#/components/schemas/TripAssignment" }
     TripAssignment:
       type: object
@@ -1724,8 +1949,16 @@ components:
         item_count: { type: integer, minimum: 0 }
     # --- WebSocket messages (engineer ws); see the x-websocket-messages of the socket routes.
     WsTripPhase:
+      description: |
+        Where the trolley's trip is; `null` while the trolley is free: it has no trip (it stands
+        in the bay or a shopper pushes it, and no checkout has sent it anywhere), so it has no
+        till, no queue place and nothing to drive to. A trip starts at `shopping` (a simulated
+        shopper) or `to_queue` (checkout). A trip that ended is `released` (collected), then
+        `returning` (driving itself back to its spot of the trolley bay) and `parked` (standing
+        on it); all three are free for the next customer (a checkout starts a new trip) and
+        are kept over a restart.
       oneOf:
-        - enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released]
+        - enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released, returning, parked]
         - type: "null"
     WsOptionalInt:
       oneOf:
@@ -1768,6 +2001,13 @@ components:
         stopped: { type: boolean, description: "Stopped for a stale pose." }
         path: { type: array, items: { $ref: "#/components/schemas/XY" }, description: "The planned path ahead [m]." }
     WsPhase:
+      description: |
+        The trolley's trip now. Sent first on every connect (its real state, so a reconnecting
+        trolley resumes from it) and on every change. A free trolley (no trip) gets every field
+        but `type` as `null`.
+      examples:
+        - { type: phase, phase: null, till: null, queue_position: null, slot: null }
+        - { type: phase, phase: queued, till: 2, queue_position: 3, slot: 2 }
       type: object
       additionalProperties: false
       required: [type, phase, till, queue_position, slot]
@@ -1778,6 +2018,36 @@ components:
         queue_position: { $ref: "#/components/schemas/WsOptionalInt" }
         slot: { $ref: "#/components/schemas/WsOptionalInt" }
     WsWaypoint:
+      description: |
+        Where to be one planning tick after `t_ms`. Protocol 2 (a device that has answered a
+        `clock`) adds `clock_offset_ms` and `plan`; protocol 1 gets neither.
+      examples:
+        - { type: waypoint, seq: 12, t_ms: 1200, t_us: 1765629000123456, x: 10.5, y: 3.2, speed_mps: 1.0, mode: moving }
+        - type: waypoint
+          seq: 13
+          t_ms: 1300
+          t_us: 1765629000223456
+          x: 10.6
+          y: 3.2
+          speed_mps: 1.0
+          mode: moving
+          clock_offset_ms: 987654
+          plan:
+            - { t_ms: 1400, x: 10.6, y: 3.2 }
+            - { t_ms: 1500, x: 10.7, y: 3.2 }
+            - { t_ms: 1600, x: 10.8, y: 3.21 }
+            - { t_ms: 1700, x: 10.9, y: 3.23 }
+            - { t_ms: 1800, x: 11.0, y: 3.26 }
+            - { t_ms: 1900, x: 11.1, y: 3.3 }
+            - { t_ms: 2000, x: 11.2, y: 3.35 }
+            - { t_ms: 2100, x: 11.3, y: 3.41 }
+            - { t_ms: 2200, x: 11.39, y: 3.48 }
+            - { t_ms: 2300, x: 11.48, y: 3.56 }
+            - { t_ms: 2400, x: 11.56, y: 3.65 }
+            - { t_ms: 2500, x: 11.63, y: 3.75 }
+            - { t_ms: 2600, x: 11.7, y: 3.85 }
+            - { t_ms: 2700, x: 11.76, y: 3.96 }
+            - { t_ms: 2800, x: 11.81, y: 4.07 }
       type: object
       additionalProperties: false
       required: [type, seq, t_ms, t_us, x, y, speed_mps, mode]
@@ -1790,6 +2060,52 @@ components:
         y: { type: number }
         speed_mps: { type: number, minimum: 0 }
         mode: { $ref: "#/components/schemas/WsDriveMode" }
+        clock_offset_ms:
+          type: integer
+          description: |
+            Protocol 2: the server's estimate of the device clock − the server clock [ms], from
+            the device's `clock` answers; `t_device = t_ms + clock_offset_ms`.
+        plan:
+          type: array
+          minItems: 2
+          description: |
+            Protocol 2: the next 1–2 s of the plan, one point per planning tick, times strictly
+            increasing on the server's clock; the first is this waypoint's `x`, `y` at `t_ms` +
+            one tick. A trolley that stands (not `moving`) gets its point repeated. After the
+            last point a device told nothing more goes on at the last segment's velocity and
+            brakes to rest.
+          items: { $ref: "#/components/schemas/WsPlanPoint" }
+    WsPlanPoint:
+      type: object
+      additionalProperties: false
+      required: [t_ms, x, y]
+      properties:
+        t_ms: { type: integer, minimum: 0, description: "When to be there [ms since the fleet started]." }
+        x: { type: number, description: "East [m]." }
+        y: { type: number, description: "North [m]." }
+    WsClock:
+      description: |
+        The server's clock, after the first `phase` and `waypoint` of a socket and every 5 s. A
+        protocol-2 device answers it at once with a `clock` of its own; protocol 1 ignores it.
+      type: object
+      additionalProperties: false
+      required: [type, server_ms]
+      properties:
+        type: { const: clock }
+        server_ms: { type: integer, minimum: 0, description: "Milliseconds since the fleet started (the clock of every `t_ms` the server sends)." }
+    WsClockAnswer:
+      description: |
+        Protocol 2: the answer to a server `clock`, sent as soon as it arrives. It makes the
+        socket protocol 2 (waypoints with `plan` and `clock_offset_ms`). An answer that echoes
+        none of the socket's last four `clock` messages, or one answered already, is answered
+        with an `error`.
+      type: object
+      additionalProperties: false
+      required: [type, server_ms, device_ms]
+      properties:
+        type: { const: clock }
+        server_ms: { type: integer, minimum: 0, description: "The server's `server_ms`, echoed verbatim." }
+        device_ms: { type: integer, description: "The device's clock when it answered [ms]." }
     WsTrolleyCall:
       type: object
       additionalProperties: false
@@ -1815,6 +2131,9 @@ components:
         type: { const: error }
         detail: { type: string }
     WsPose:
+      examples:
+        - { type: pose, x: 10.4, y: 3.1, heading_rad: 1.57, speed_mps: 0.8 }
+        - { type: pose, x: 10.4, y: 3.1, heading_rad: 1.57, speed_mps: 0.8, t_ms: 988790 }
       type: object
       additionalProperties: false
       required: [type, x, y, heading_rad]
@@ -1824,6 +2143,13 @@ components:
         y: { type: number }
         heading_rad: { type: number }
         speed_mps: { type: number, default: 0 }
+        t_ms:
+          type: integer
+          description: |
+            Protocol 2: the device's clock when it measured the pose [ms]. The server converts
+            it with its offset estimate and moves the pose on to the present at its velocity; a
+            stamp it cannot trust (see the socket's description), or any before the device's
+            first `clock` answer, is ignored.
     WsObstacles:
       type: object
       additionalProperties: false
@@ -1850,7 +2176,7 @@ components:
       required: [type, button]
       properties:
         type: { const: button }
-        button: { enum: [checkout, help] }
+        button: { enum: [checkout, help, collected] }
     WsSnapshot:
       type: object
       additionalProperties: false
@@ -1882,7 +2208,7 @@ components:
               trolley: { type: integer, minimum: 0 }
               kind: { $ref: "#/components/schemas/AlertKind" }
               since_ms:
-                description: For `bill_long` when the trolley reached its till, else when the alert was raised [ms since the Unix epoch].
+                description: For `bill_long` when the trolley reached its till, for `pickup_long` when it reached the pickup bay, else when the alert was raised [ms since the Unix epoch].
                 type: integer
                 minimum: 0
     WsFleetWaypoint:
@@ -1944,13 +2270,20 @@ components:
         was told to stop), `pose_recovered` (positions again: ends `stale_pose`), `unreachable`
         (the planner finds no route to the trolley's goal), `stuck` (no progress towards its goal
         for 30 s of simulated time: a jam, or something standing where it must go), `unstuck` (it
-        progresses again, reached its goal or got a new one: ends `stuck`), `help` (the customer
-        pressed help),
+        progresses again, reached its goal or got a new one: ends `stuck`), `off_plan` (the
+        device's pose, estimated for now from its last report, is farther from where the plan
+        has the trolley than the shelf margin plus twice the pose's deviation allow: the trolley
+        is slowed to half speed and planned from where its device is; twice as far off it is sent
+        `stop` until it is back), `on_plan` (within half that again: ends `off_plan`), `help`
+        (the customer pressed help),
         `bill_long` (the trolley has stood at its till longer than `TILLWAY_BILL_LONG_MS`,
-        default 5 min). An alert holds until: `pose_recovered` for `stale_pose`; the trolley
-        leaving `at_till` for `bill_long`; `unstuck` or the trolley's next phase for `stuck`; the
+        default 5 min), `pickup_long` (the trolley has waited at the pickup bay, uncollected,
+        longer than `TILLWAY_PICKUP_LONG_MS`, default 10 min; raised once per stay). An alert
+        holds until: `pose_recovered` for `stale_pose`; the trolley leaving `at_till` for
+        `bill_long`; the trolley leaving `ready_for_pickup` (collected) for `pickup_long`;
+        `unstuck` or the trolley's next phase for `stuck`; `on_plan` for `off_plan`; the
         trolley's next phase for `unreachable` and `help`.
-      enum: [stale_pose, pose_recovered, unreachable, stuck, unstuck, help, bill_long]
+      enum: [stale_pose, pose_recovered, unreachable, stuck, unstuck, off_plan, on_plan, help, bill_long, pickup_long]
     Person:
       description: A person on the floor, as the planners avoid them and the map draws them.
       type: object
@@ -2054,7 +2387,25 @@ components:
     # -- end of the cashier dashboard block --
     # --- The living store (engineer "live").
     TripPhase:
-      enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released]
+      description: |
+        Where a trip is (see `WsTripPhase`): `released`, `returning` (to the trolley bay) and
+        `parked` are the ends of a trip, free for the next customer.
+      enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released, returning, parked]
+    Collected:
+      description: What `POST /api/v1/trolleys/{n}/collect` answers.
+      type: object
+      additionalProperties: false
+      required: [trolley, phase, already_collected]
+      properties:
+        trolley: { type: integer, minimum: 1 }
+        phase:
+          description: |
+            Where the trolley is now: `returning` (to its bay spot) or `released` (every spot is
+            held: it waits for one); on a repeat also `parked`.
+          enum: [released, returning, parked]
+        already_collected:
+          type: boolean
+          description: The trip was over before this call (a repeat); nothing changed.
     TrolleyState:
       type: object
       required: [number, phase, pose, lines, device, stopped]
@@ -2128,8 +2479,9 @@ components:
       then: { not: { required: [tendered_minor] } }
     Payment:
       type: object
-      required: [payment_id, till, trolley, method, amount_minor, bill_id]
+      required: [payment_id, till, trolley, method, amount_minor, bill_id, receipt_number]
       properties:
+        receipt_number: { type: integer, minimum: 1, description: "The sale receipt's number: GET /api/v1/bills/{id}/receipt." }
         payment_id: { type: string }
         till: { type: integer }
         trolley: { type: integer }
@@ -2138,6 +2490,27 @@ components:
         tendered_minor: { type: integer, minimum: 0 }
         change_minor: { type: integer, minimum: 0 }
         bill_id: { type: integer, description: "GET /api/v1/bills/{id} for the receipt." }
+    Actor:
+      description: Who did it (`receipt`'s cashier); absent on records made before it was kept.
+      oneOf:
+        - type: object
+          additionalProperties: false
+          required: [kind, username]
+          properties:
+            kind: { const: cashier }
+            username: { type: string, description: "A cashier logged in with a password." }
+        - type: object
+          additionalProperties: false
+          required: [kind, device_id, role]
+          properties:
+            kind: { const: device }
+            device_id: { type: integer }
+            role: { enum: [admin, cashier, scanner, trolley] }
+        - type: object
+          additionalProperties: false
+          required: [kind]
+          properties:
+            kind: { const: simulated, description: "The demo's simulated cashier." }
     ObstacleReport:
       type: object
       additionalProperties: false

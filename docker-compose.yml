@@ -1,7 +1,7 @@
 # tillway against PostgreSQL: `docker compose up --build`, then open http://127.0.0.1:8080.
 # The demo credentials are written to the `tillway-data` volume
 # (`docker compose exec tillway cat /var/lib/tillway/demo-credentials.json`).
-# Every setting is documented in README.md; the names are the same as for `tillway serve`.
+# Every setting is documented in docs/configuration.md; the names are the same as for `tillway serve`.
 name: tillway
 
 services:

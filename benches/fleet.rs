@@ -156,7 +156,7 @@ fn main() {
                 moving += s
                     .trolleys
                     .iter()
-                    .filter(|t| t.phase.phase.is_some())
+                    .filter(|t| t.phase.phase.is_some_and(|p| !p.is_over()))
                     .count();
                 for t in &s.trolleys {
                     let m = f

@@ -1,6 +1,7 @@
-//! Planner benchmarks (issue 3): one step in the report's 60 × 40 m store with 20 moving
-//! obstacles (target ≤ 2 µs median), a whole plan of `paper-4.2-supermarket-dynamic`
-//! (≤ 1 ms), and building the route guide of a 60-gondola store (≤ 50 ms).
+//! Planner benchmarks: one step in the report's 60 × 40 m store with 20 moving obstacles (issue
+//! 3: ≤ 2 µs median), the same step for a physical trolley (issue 11: ≤ 5 µs median), a whole
+//! plan of `paper-4.2-supermarket-dynamic` (≤ 1 ms), and building the route guide of a
+//! 60-gondola store (≤ 50 ms).
 //!
 //! `cargo bench --bench planner`
 #![expect(missing_docs, reason = "criterion_group! generates an undocumented fn")]
@@ -11,12 +12,13 @@ use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use nalgebra::{Point2, Vector2};
 use tillway::geometry::demo_store;
 use tillway::geometry::shape::Obstacle;
+use tillway::geometry::store_map::TrolleyProfile;
 use tillway::planner::scenario::{ObstacleKind, Scenario};
 use tillway::planner::{
-    FieldKind, MovingObstacle, Planner, PlannerConfig, StaticWorld, WorldView, plan,
+    FieldKind, MotionProfile, MovingObstacle, Planner, PlannerConfig, StaticWorld, WorldView, plan,
 };
 
-const SCENARIOS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenarios");
+const SCENARIOS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/scenarios");
 
 /// The demo store (the report's 60 × 40 m floor) with 20 people: six within 2 m of the trolley
 /// (the field's moving range), the rest spread over the floor.
@@ -40,10 +42,12 @@ fn store_with_people() -> (StaticWorld, Vec<MovingObstacle>) {
     (world, people)
 }
 
-fn bench_step(c: &mut Criterion) {
+/// Times one step of a trolley with `profile` crossing the store among the 20 people, after
+/// `warm_steps` steps from rest (so the velocity and history are realistic).
+fn bench_one_step(c: &mut Criterion, name: &str, profile: MotionProfile, warm_steps: usize) {
     let (world, people) = store_with_people();
     let cfg = PlannerConfig::default();
-    let mut planner = Planner::new(cfg, FieldKind::Improved, Point2::new(20.0, 20.0), 1.2);
+    let mut planner = Planner::new(cfg, FieldKind::Improved, Point2::new(20.0, 20.0), profile);
     planner
         .set_goal(&world, Point2::new(58.5, 20.0), 0.3)
         .expect("till reachable");
@@ -51,17 +55,39 @@ fn bench_step(c: &mut Criterion) {
         statics: &world,
         moving: &people,
     };
-    // Warm the state up: a few steps so the velocity and history are realistic.
-    for _ in 0..5 {
+    for _ in 0..warm_steps {
         planner.step(&view, 0.1);
     }
-    c.bench_function("planner step, 60x40 m store, 20 moving obstacles", |b| {
+    c.bench_function(name, |b| {
         b.iter_batched_ref(
             || planner.clone(),
             |p| black_box(p.step(black_box(&view), 0.1)),
             BatchSize::SmallInput,
         )
     });
+}
+
+fn bench_step(c: &mut Criterion) {
+    bench_one_step(
+        c,
+        "planner step, 60x40 m store, 20 moving obstacles",
+        MotionProfile::ideal(1.2),
+        5,
+    );
+}
+
+/// The same step for a physical trolley (issue 11, target ≤ 5 µs median): the demo map's
+/// trolley profile (1.0 m/s, 1.0 m/s² up, 1.2 m/s² braking, 150 ms pose latency, 2 cm σ,
+/// margins 0.10 / 0.10 / 0.30 m), cruising at top speed after a second and a half from rest
+/// (it speeds up at 1 m/s²), so the braking envelope, the horizon and the give-way checks all
+/// run.
+fn bench_physical_step(c: &mut Criterion) {
+    bench_one_step(
+        c,
+        "planner step, physical trolley, 60x40 m store, 20 people",
+        MotionProfile::of_trolleys(&TrolleyProfile::default()),
+        15,
+    );
 }
 
 fn bench_plan(c: &mut Criterion) {
@@ -102,5 +128,11 @@ fn bench_route_guide(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_step, bench_plan, bench_route_guide);
+criterion_group!(
+    benches,
+    bench_step,
+    bench_physical_step,
+    bench_plan,
+    bench_route_guide
+);
 criterion_main!(benches);

@@ -24,6 +24,7 @@ use crate::runtime::live::Live;
 use crate::runtime::map::StoreMapHandle;
 use crate::runtime::seed;
 use crate::runtime::sessions::Sessions;
+use crate::runtime::shop::{ServiceCashier, ServiceShop, Shop};
 use crate::runtime::simulations::Simulations;
 use crate::state::AppState;
 use crate::telemetry::{self, Metrics};
@@ -59,7 +60,7 @@ impl Application {
         let catalogue = Catalogue::load(&db, config.label_layouts.clone())
             .await
             .context("loading the catalogue")?;
-        let sessions = Sessions::load(&db, &config.trust)
+        let sessions = Sessions::load(&db, config.trust.sessions())
             .await
             .context("loading the login sessions")?;
         let base_url = base_url(&config, addr);
@@ -74,9 +75,12 @@ impl Application {
             seed::refresh_base_url(&creds_path, &base_url)?;
         }
         tracing::info!(products = catalogue.len(), "catalogue loaded");
-        let map = StoreMapHandle::load(&db, config.demo)
+        let map = StoreMapHandle::load(&db, config.demo, config.fleet.clone())
             .await
-            .context("loading the store map")?;
+            .with_context(|| match config.trolley_settings() {
+                set if set.is_empty() => "loading the store map".to_owned(),
+                set => format!("loading the store map with {}", set.join(" ")),
+            })?;
         let metrics = Metrics::default();
         let tasks = TaskTracker::new();
         let events = EventHub::new(config.event_capacity);
@@ -100,6 +104,7 @@ impl Application {
             bills.clone(),
             config.pose_save,
             config.bill_long,
+            config.pickup_long,
             shutdown.clone(),
             tasks.clone(),
         )
@@ -114,6 +119,14 @@ impl Application {
             &events,
             shutdown.clone(),
             &tasks,
+        );
+        let shop = Shop::new(
+            db.clone(),
+            devices.clone(),
+            catalogue.clone(),
+            bills.clone(),
+            live.clone(),
+            audits.clone(),
         );
         let state = AppState {
             audits,
@@ -131,10 +144,10 @@ impl Application {
             tasks,
             rate,
             sessions,
+            shop,
         };
         // The living demo: simulated shoppers and cashier over the service's own code paths.
         if let Some(fleet) = state.live.get() {
-            use crate::runtime::shop::{ServiceCashier, ServiceShop};
             let sim = state.config.sim.clone();
             if sim.shoppers > 0 || sim.cashier {
                 tracing::info!(
@@ -145,8 +158,8 @@ impl Application {
                 crate::runtime::fleet::sim::spawn(
                     fleet,
                     sim,
-                    ServiceShop::new(state.clone()),
-                    ServiceCashier::new(state.clone()),
+                    ServiceShop::new(state.shop.clone()),
+                    ServiceCashier::new(state.shop.clone()),
                 );
             }
         }

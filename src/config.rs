@@ -12,7 +12,11 @@ use std::time::Duration;
 use crate::domain::gtin::LabelLayouts;
 use crate::domain::money::Currency;
 use crate::domain::till_queue::QueueConfig;
+use crate::geometry::store_map::{MapError, TrolleyProfile};
+use crate::runtime::fleet::config::TrolleyOverride;
 use crate::runtime::fleet::{FleetConfig, SimConfig};
+use crate::runtime::receipts::StoreConfig;
+use crate::runtime::sessions::SessionConfig;
 
 /// A setting that is present but malformed.
 #[derive(Debug, thiserror::Error)]
@@ -62,7 +66,9 @@ pub struct Config {
     pub event_capacity: usize,
     /// The living store: tick, simulated time, cashier timing, stale poses (`TILLWAY_TICK_MS`,
     /// `TILLWAY_SIM_SPEED`, `TILLWAY_MS_PER_LINE`, `TILLWAY_MS_PER_PAYMENT`,
-    /// `TILLWAY_POSE_STALE_MS`); everything else at [`FleetConfig::default`].
+    /// `TILLWAY_POSE_STALE_MS`), the overrides of the map's trolley profile
+    /// (`TILLWAY_TROLLEY_*`, see [`TROLLEY_SETTINGS`]); everything else at
+    /// [`FleetConfig::default`].
     pub fleet: FleetConfig,
     /// `TILLWAY_CURRENCY`: the store's ISO 4217 currency code (default `EUR`).
     pub currency: Currency,
@@ -91,6 +97,11 @@ pub struct Config {
     /// A trolley at its till longer than this raises a `bill_long` alert
     /// (`TILLWAY_BILL_LONG_MS`, wall time).
     pub bill_long: Duration,
+    /// What the receipt says about the store, and its time zone (`TILLWAY_STORE_*`).
+    pub store: StoreConfig,
+    /// A trolley waiting at the pickup bay longer than this raises a `pickup_long` alert
+    /// (`TILLWAY_PICKUP_LONG_MS`, wall time).
+    pub pickup_long: Duration,
 }
 
 /// Logins, origins and abuse limits.
@@ -121,6 +132,18 @@ pub struct TrustConfig {
     /// `TILLWAY_HEADER_READ_TIMEOUT_MS`: a connection whose request headers are not all in
     /// within this is closed (slowloris; also the keep-alive idle limit) (default 30000).
     pub header_read_timeout: Duration,
+}
+
+impl TrustConfig {
+    /// The settings of the login sessions (`runtime::sessions`).
+    pub fn sessions(&self) -> SessionConfig {
+        SessionConfig {
+            ttl: self.session_ttl,
+            failures_per_account: self.login_failures_per_account,
+            failures_per_address: self.login_failures_per_address,
+            window: self.login_window,
+        }
+    }
 }
 
 /// Limits and keepalive of every WebSocket (trolley, dashboard, display).
@@ -245,6 +268,8 @@ impl Config {
             sim: sim_config(&get)?,
             pose_save: Duration::from_millis(parse(&get, "TILLWAY_POSE_SAVE_MS", 1_000)?),
             bill_long: Duration::from_millis(parse(&get, "TILLWAY_BILL_LONG_MS", 300_000)?),
+            store: store_config(&get)?,
+            pickup_long: Duration::from_millis(parse(&get, "TILLWAY_PICKUP_LONG_MS", 600_000)?),
         };
         positive("TILLWAY_WS_MAX_MESSAGE_BYTES", cfg.ws.max_message_bytes)?;
         positive("TILLWAY_WS_MESSAGES_PER_S", cfg.ws.messages_per_s as usize)?;
@@ -260,12 +285,38 @@ impl Config {
         positive("TILLWAY_IMPORT_LIMIT_BYTES", cfg.import_limit_bytes)?;
         positive("TILLWAY_POSE_SAVE_MS", cfg.pose_save.as_millis() as usize)?;
         positive("TILLWAY_BILL_LONG_MS", cfg.bill_long.as_millis() as usize)?;
+        positive(
+            "TILLWAY_PICKUP_LONG_MS",
+            cfg.pickup_long.as_millis() as usize,
+        )?;
         Ok(cfg)
     }
 
     /// Path of the demo credentials file.
     pub fn credentials_path(&self) -> PathBuf {
         self.data_dir.join("demo-credentials.json")
+    }
+
+    /// The trolley profile's overrides that are set, as `KEY=value`, in [`TROLLEY_SETTINGS`]
+    /// order (for a message about a map they make unworkable).
+    pub fn trolley_settings(&self) -> Vec<String> {
+        let t = &self.fleet.trolley;
+        let values: [Option<String>; 9] = [
+            t.radius_m.map(|v| v.to_string()),
+            t.max_speed_mps.map(|v| v.to_string()),
+            t.accel_mps2.map(|v| v.to_string()),
+            t.brake_mps2.map(|v| v.to_string()),
+            t.pose_latency_ms.map(|v| v.to_string()),
+            t.pose_sigma_m.map(|v| v.to_string()),
+            t.shelf_margin_m.map(|v| v.to_string()),
+            t.trolley_margin_m.map(|v| v.to_string()),
+            t.person_margin_m.map(|v| v.to_string()),
+        ];
+        TROLLEY_SETTINGS
+            .iter()
+            .zip(values)
+            .filter_map(|((key, _), v)| v.map(|v| format!("{key}={v}")))
+            .collect()
     }
 
     /// Whether the database is SQLite (by URL scheme).
@@ -302,6 +353,28 @@ where
             reason: e.to_string(),
             value,
         }),
+    }
+}
+
+/// `parse` for a setting without a default: `None` when absent or empty.
+fn parse_opt<T: FromStr>(
+    get: &impl Fn(&str) -> Option<String>,
+    key: &'static str,
+) -> Result<Option<T>, ConfigError>
+where
+    T::Err: fmt::Display,
+{
+    match get(key).filter(|s| !s.trim().is_empty()) {
+        None => Ok(None),
+        Some(value) => value
+            .trim()
+            .parse()
+            .map(Some)
+            .map_err(|e: T::Err| ConfigError {
+                key,
+                reason: e.to_string(),
+                value,
+            }),
     }
 }
 
@@ -353,6 +426,7 @@ fn fleet_config(get: &impl Fn(&str) -> Option<String>) -> Result<FleetConfig, Co
             ms_per_payment: parse(get, "TILLWAY_MS_PER_PAYMENT", d.queue.ms_per_payment)?,
             ..d.queue
         },
+        trolley: trolley_override(get)?,
         ..d
     };
     positive("TILLWAY_TICK_MS", cfg.tick_ms as usize)?;
@@ -365,6 +439,71 @@ fn fleet_config(get: &impl Fn(&str) -> Option<String>) -> Result<FleetConfig, Co
         });
     }
     Ok(cfg)
+}
+
+/// The settings that override the map's trolley profile, and the profile field each sets
+/// (`TILLWAY_TROLLEY_` and the field's JSON name in capitals).
+pub const TROLLEY_SETTINGS: [(&str, &str); 9] = [
+    ("TILLWAY_TROLLEY_RADIUS_M", "trolley.radius_m"),
+    ("TILLWAY_TROLLEY_MAX_SPEED_MPS", "trolley.max_speed_mps"),
+    ("TILLWAY_TROLLEY_ACCEL_MPS2", "trolley.accel_mps2"),
+    ("TILLWAY_TROLLEY_BRAKE_MPS2", "trolley.brake_mps2"),
+    ("TILLWAY_TROLLEY_POSE_LATENCY_MS", "trolley.pose_latency_ms"),
+    ("TILLWAY_TROLLEY_POSE_SIGMA_M", "trolley.pose_sigma_m"),
+    ("TILLWAY_TROLLEY_SHELF_MARGIN_M", "trolley.shelf_margin_m"),
+    (
+        "TILLWAY_TROLLEY_TROLLEY_MARGIN_M",
+        "trolley.trolley_margin_m",
+    ),
+    ("TILLWAY_TROLLEY_PERSON_MARGIN_M", "trolley.person_margin_m"),
+];
+
+/// The overrides of the map's trolley profile. Each value must lie within the profile's own
+/// bounds ([`TrolleyProfile::validate`]: checked over the default profile, whose every field is
+/// valid, so a refusal is always the override's). Whether the store's floor leaves room for
+/// them is checked with the map, at start and on every new map.
+fn trolley_override(get: &impl Fn(&str) -> Option<String>) -> Result<TrolleyOverride, ConfigError> {
+    let [
+        radius,
+        speed,
+        accel,
+        brake,
+        latency,
+        sigma,
+        shelf,
+        trolley,
+        person,
+    ] = TROLLEY_SETTINGS.map(|(key, _)| key);
+    let o = TrolleyOverride {
+        radius_m: parse_opt(get, radius)?,
+        max_speed_mps: parse_opt(get, speed)?,
+        accel_mps2: parse_opt(get, accel)?,
+        brake_mps2: parse_opt(get, brake)?,
+        pose_latency_ms: parse_opt(get, latency)?,
+        pose_sigma_m: parse_opt(get, sigma)?,
+        shelf_margin_m: parse_opt(get, shelf)?,
+        trolley_margin_m: parse_opt(get, trolley)?,
+        person_margin_m: parse_opt(get, person)?,
+    };
+    match o.apply(TrolleyProfile::default()).validate() {
+        Ok(()) => Ok(o),
+        Err(MapError::Profile { field, reason }) => {
+            let key = TROLLEY_SETTINGS
+                .iter()
+                .find(|(_, f)| *f == field)
+                .map_or("TILLWAY_TROLLEY_*", |(key, _)| key);
+            Err(ConfigError {
+                key,
+                value: get(key).unwrap_or_default().trim().to_owned(),
+                reason: format!("{field}: {reason}"),
+            })
+        }
+        Err(e) => Err(ConfigError {
+            key: "TILLWAY_TROLLEY_*",
+            value: String::new(),
+            reason: e.to_string(),
+        }),
+    }
 }
 
 fn trust_config(get: &impl Fn(&str) -> Option<String>) -> Result<TrustConfig, ConfigError> {
@@ -425,6 +564,31 @@ fn trust_config(get: &impl Fn(&str) -> Option<String>) -> Result<TrustConfig, Co
     Ok(cfg)
 }
 
+/// `TILLWAY_STORE_*`: empty or unset takes the demo store's; a time zone name the bundled
+/// database does not know is an error at start.
+fn store_config(get: &impl Fn(&str) -> Option<String>) -> Result<StoreConfig, ConfigError> {
+    let text = |key: &str, default: &str| {
+        get(key)
+            .map(|s| s.trim().to_owned())
+            .filter(|s| !s.is_empty())
+            .unwrap_or_else(|| default.to_owned())
+    };
+    let zone = text("TILLWAY_STORE_TIME_ZONE", "Europe/Berlin");
+    let time_zone = jiff::tz::TimeZone::get(&zone).map_err(|e| ConfigError {
+        key: "TILLWAY_STORE_TIME_ZONE",
+        reason: format!("not an IANA time zone name (e.g. Europe/Berlin, UTC): {e}"),
+        value: zone.clone(),
+    })?;
+    Ok(StoreConfig {
+        info: crate::domain::receipt::StoreInfo {
+            name: text("TILLWAY_STORE_NAME", "Tillway Demo Market"),
+            address: text("TILLWAY_STORE_ADDRESS", "Hauptstraße 1; 10115 Berlin"),
+            vat_number: text("TILLWAY_STORE_VAT_NUMBER", "DE000000000"),
+        },
+        time_zone,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -470,6 +634,19 @@ mod tests {
             with(&[("TILLWAY_SIM_SHOPPERS", "many")]).err().unwrap().key,
             "TILLWAY_SIM_SHOPPERS"
         );
+    }
+
+    #[test]
+    fn issue_13_pickup_long_defaults_to_ten_minutes() {
+        assert_eq!(with(&[]).unwrap().pickup_long, Duration::from_secs(600));
+        let c = with(&[("TILLWAY_PICKUP_LONG_MS", "800")]).unwrap();
+        assert_eq!(c.pickup_long, Duration::from_millis(800));
+        for bad in ["0", "later", "-5"] {
+            assert_eq!(
+                with(&[("TILLWAY_PICKUP_LONG_MS", bad)]).err().unwrap().key,
+                "TILLWAY_PICKUP_LONG_MS"
+            );
+        }
     }
 
     #[test]
@@ -564,10 +741,104 @@ mod tests {
     }
 
     #[test]
+    fn issue_11_the_trolley_profile_is_overridden_field_by_field() {
+        let c = with(&[]).unwrap();
+        assert_eq!(c.fleet.trolley, TrolleyOverride::default());
+        assert!(c.trolley_settings().is_empty());
+        let all = [
+            ("TILLWAY_TROLLEY_RADIUS_M", "0.3"),
+            ("TILLWAY_TROLLEY_MAX_SPEED_MPS", "1.5"),
+            ("TILLWAY_TROLLEY_ACCEL_MPS2", " 0.8 "),
+            ("TILLWAY_TROLLEY_BRAKE_MPS2", "2"),
+            ("TILLWAY_TROLLEY_POSE_LATENCY_MS", "200"),
+            ("TILLWAY_TROLLEY_POSE_SIGMA_M", "0"),
+            ("TILLWAY_TROLLEY_SHELF_MARGIN_M", "0.05"),
+            ("TILLWAY_TROLLEY_TROLLEY_MARGIN_M", "0.2"),
+            ("TILLWAY_TROLLEY_PERSON_MARGIN_M", "0.5"),
+        ];
+        let c = with(&all).unwrap();
+        let t = c.fleet.trolley;
+        assert_eq!(t.radius_m, Some(0.3));
+        assert_eq!(t.max_speed_mps, Some(1.5));
+        assert_eq!(t.accel_mps2, Some(0.8));
+        assert_eq!(t.brake_mps2, Some(2.0));
+        assert_eq!(t.pose_latency_ms, Some(200));
+        assert_eq!(t.pose_sigma_m, Some(0.0));
+        assert_eq!(t.shelf_margin_m, Some(0.05));
+        assert_eq!(t.trolley_margin_m, Some(0.2));
+        assert_eq!(t.person_margin_m, Some(0.5));
+        assert_eq!(c.trolley_settings().len(), 9);
+        assert_eq!(c.trolley_settings()[3], "TILLWAY_TROLLEY_BRAKE_MPS2=2");
+        // One alone overrides that field only; empty is unset.
+        let c = with(&[
+            ("TILLWAY_TROLLEY_SHELF_MARGIN_M", "0.2"),
+            ("TILLWAY_TROLLEY_BRAKE_MPS2", ""),
+        ])
+        .unwrap();
+        let map = TrolleyProfile::default();
+        let out = c.fleet.trolley.apply(map);
+        assert_eq!(out.shelf_margin_m, 0.2);
+        assert_eq!(
+            TrolleyProfile {
+                shelf_margin_m: map.shelf_margin_m,
+                ..out
+            },
+            map
+        );
+        assert_eq!(c.trolley_settings(), ["TILLWAY_TROLLEY_SHELF_MARGIN_M=0.2"]);
+    }
+
+    #[test]
+    fn issue_11_a_bad_trolley_setting_names_its_variable() {
+        for (key, bad) in [
+            ("TILLWAY_TROLLEY_BRAKE_MPS2", "0"),
+            ("TILLWAY_TROLLEY_BRAKE_MPS2", "fast"),
+            ("TILLWAY_TROLLEY_MAX_SPEED_MPS", "-1"),
+            ("TILLWAY_TROLLEY_ACCEL_MPS2", "inf"),
+            ("TILLWAY_TROLLEY_RADIUS_M", "0"),
+            ("TILLWAY_TROLLEY_POSE_LATENCY_MS", "-5"),
+            ("TILLWAY_TROLLEY_POSE_LATENCY_MS", "2001"),
+            ("TILLWAY_TROLLEY_POSE_SIGMA_M", "NaN"),
+            ("TILLWAY_TROLLEY_SHELF_MARGIN_M", "-0.1"),
+            ("TILLWAY_TROLLEY_TROLLEY_MARGIN_M", "3"),
+            ("TILLWAY_TROLLEY_PERSON_MARGIN_M", "0.3m"),
+        ] {
+            let e = with(&[(key, bad)])
+                .err()
+                .unwrap_or_else(|| panic!("{key}={bad}"));
+            assert_eq!(e.key, key, "{key}={bad}: {e}");
+            assert_eq!(e.value.trim(), bad.trim());
+            let shown = e.to_string();
+            assert!(shown.contains(key), "{shown}");
+        }
+        let e = with(&[("TILLWAY_TROLLEY_BRAKE_MPS2", "0")]).err().unwrap();
+        assert!(e.reason.contains("trolley.brake_mps2"), "{e}");
+    }
+
+    #[test]
     fn debug_hides_the_database_password() {
         let c = with(&[("DATABASE_URL", "postgres://u:secret@db/tillway")]).unwrap();
         let shown = format!("{c:?}");
         assert!(!shown.contains("secret"), "{shown}");
         assert!(shown.contains("postgres"));
+    }
+
+    #[test]
+    fn the_store_has_demo_defaults_and_a_bad_time_zone_is_refused() {
+        let c = with(&[]).unwrap();
+        assert_eq!(c.store.info.name, "Tillway Demo Market");
+        assert_eq!(c.store.time_zone.iana_name(), Some("Europe/Berlin"));
+        let c = with(&[
+            ("TILLWAY_STORE_NAME", " Corner Shop "),
+            ("TILLWAY_STORE_TIME_ZONE", "America/New_York"),
+        ])
+        .unwrap();
+        assert_eq!(c.store.info.name, "Corner Shop");
+        assert_eq!(c.store.time_zone.iana_name(), Some("America/New_York"));
+        let e = with(&[("TILLWAY_STORE_TIME_ZONE", "Europe/Atlantis")])
+            .err()
+            .unwrap();
+        assert_eq!(e.key, "TILLWAY_STORE_TIME_ZONE");
+        assert!(e.to_string().contains("Europe/Atlantis"), "{e}");
     }
 }

@@ -14,7 +14,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the server (the default). Settings come from the environment; see the README.
+    /// Run the server (the default). Settings come from the environment; see docs/configuration.md.
     Serve,
     /// Import products from a CSV file into the database (all rows or none), then exit.
     /// Run it while the server is stopped: a running server does not see the new rows.
@@ -24,6 +24,9 @@ enum Command {
     },
     /// Run planner scenarios offline and print one Result JSON per scenario.
     Simulate(tillway::simulate::SimulateArgs),
+    /// Drive one trolley as a simulated physical device against a running server, printing its
+    /// true pose and counters as one JSON line a second; Ctrl-C ends it.
+    Device(tillway::device::args::DeviceArgs),
 }
 
 fn main() -> ExitCode {
@@ -34,6 +37,7 @@ fn main() -> ExitCode {
             tillway::app::import_from_env(&file).map(|()| ExitCode::SUCCESS)
         }
         Command::Simulate(args) => tillway::simulate::run(args),
+        Command::Device(args) => tillway::device::run(args),
     };
     match outcome {
         Ok(code) => code,

@@ -19,6 +19,7 @@ use crate::runtime::limits::RateLimiter;
 use crate::runtime::live::Live;
 use crate::runtime::map::StoreMapHandle;
 use crate::runtime::sessions::Sessions;
+use crate::runtime::shop::Shop;
 use crate::runtime::simulations::Simulations;
 use crate::telemetry::Metrics;
 
@@ -55,6 +56,8 @@ pub struct AppState {
     pub sessions: Sessions,
     /// Requests a second per caller (device, or cashier account logged in).
     pub rate: RateLimiter<(bool, i64)>,
+    /// Scans, checkouts and payments, over the handles above.
+    pub shop: Shop,
 }
 
 impl AppState {
@@ -69,20 +72,32 @@ impl AppState {
     }
 }
 
-impl FromRef<AppState> for Db {
-    fn from_ref(s: &AppState) -> Db {
-        s.db.clone()
-    }
+/// `FromRef<AppState>` for every handle a handler may extract on its own (`State<Bills>`,
+/// `State<Db>`, …; axum allows several `State` extractors in one handler), so each handler
+/// names only what it uses.
+macro_rules! handles {
+    ($($field:ident: $handle:ty),* $(,)?) => {
+        $(
+            impl FromRef<AppState> for $handle {
+                fn from_ref(s: &AppState) -> $handle {
+                    s.$field.clone()
+                }
+            }
+        )*
+    };
 }
 
-impl FromRef<AppState> for Devices {
-    fn from_ref(s: &AppState) -> Devices {
-        s.devices.clone()
-    }
-}
-
-impl FromRef<AppState> for Metrics {
-    fn from_ref(s: &AppState) -> Metrics {
-        s.metrics.clone()
-    }
-}
+handles!(
+    config: Arc<Config>,
+    db: Db,
+    devices: Devices,
+    catalogue: Catalogue,
+    bills: Bills,
+    map: StoreMapHandle,
+    live: Live,
+    simulations: Simulations,
+    audits: Audits,
+    metrics: Metrics,
+    sessions: Sessions,
+    shop: Shop,
+);

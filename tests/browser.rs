@@ -9,16 +9,18 @@
 //! The two tests take turns (a lock): two browsers and two servers at once on a busy 2-core
 //! machine would only make both slower and flakier.
 
-use std::collections::HashMap;
+mod support;
+
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::Duration;
 
-use tillway::app::Application;
-use tillway::config::Config;
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio_util::sync::CancellationToken;
+
+use support::app::{Running, settings};
+use support::{Engine, TestDb};
 
 /// A browser the script can drive: its name on the script's command line, its executable and
 /// the Debian package that installs it.
@@ -90,8 +92,10 @@ async fn run(browser: &Browser) {
     }
     let _turn = ONE_AT_A_TIME.lock().await;
 
-    let data = tempfile::tempdir().expect("temp dir");
-    let mut server = Server::start("127.0.0.1:0", data.path()).await;
+    let db = TestDb::fresh(Engine::Sqlite)
+        .await
+        .expect("sqlite always runs");
+    let mut server = Server::start("127.0.0.1:0", &db).await;
     let addr = server.addr;
     let base = format!("http://{addr}");
     let shots = browser_dir().join("screenshots");
@@ -142,7 +146,7 @@ async fn run(browser: &Browser) {
                 Some("stopped\n")
             }
             "START" => {
-                server = Server::start(&addr.to_string(), data.path()).await;
+                server = Server::start(&addr.to_string(), &db).await;
                 Some("started\n")
             }
             _ => None,
@@ -177,37 +181,28 @@ struct Server {
 }
 
 impl Server {
-    async fn start(bind: &str, data: &Path) -> Self {
-        let mut env: HashMap<&str, String> = HashMap::new();
-        env.insert("TILLWAY_BIND", bind.into());
-        env.insert(
-            "DATABASE_URL",
-            format!("sqlite://{}?mode=rwc", data.join("tillway.db").display()),
+    async fn start(bind: &str, db: &TestDb) -> Self {
+        let env = settings(
+            db,
+            &[
+                ("TILLWAY_BIND", bind),
+                // Quick trips, so the page sees a trolley reach its till within the deadline.
+                ("TILLWAY_SIM_SPEED", "4"),
+                // The page takes the payments: no simulated cashier or shoppers in the way.
+                ("TILLWAY_SIM_CASHIER", "0"),
+                ("TILLWAY_SIM_SHOPPERS", "0"),
+                // Trolleys 12 and 4 wait at their tills for the rest of the script: the server
+                // raises `bill_long` for them, which the tablet's freshly opened dashboard must
+                // show.
+                ("TILLWAY_BILL_LONG_MS", "3000"),
+            ],
         );
-        env.insert("TILLWAY_DATA_DIR", data.display().to_string());
-        env.insert("TILLWAY_SHUTDOWN_GRACE_MS", "2000".into());
-        // Quick trips, so the page sees a trolley reach its till within the deadline.
-        env.insert("TILLWAY_SIM_SPEED", "4".into());
-        // The page takes the payments: no simulated cashier or shoppers in the way.
-        env.insert("TILLWAY_SIM_CASHIER", "0".into());
-        env.insert("TILLWAY_SIM_SHOPPERS", "0".into());
-        // Trolleys 12 and 4 wait at their tills for the rest of the script: the server raises
-        // `bill_long` for them, which the tablet's freshly opened dashboard must show.
-        env.insert("TILLWAY_BILL_LONG_MS", "3000".into());
-        let cfg = Config::from_lookup(|k| env.get(k).cloned()).expect("test config");
-        let creds = cfg.credentials_path();
-        let app = tokio::time::timeout(Duration::from_secs(60), Application::build(cfg))
-            .await
-            .expect("build within 60 s")
-            .expect("build");
-        let addr = app.local_addr();
-        let stop = CancellationToken::new();
-        let done = Some(tokio::spawn(app.run_until(stop.clone().cancelled_owned())));
+        let run = Running::start(&env).await;
         Self {
-            addr,
-            creds,
-            stop,
-            done,
+            addr: run.addr,
+            creds: run.creds_path,
+            stop: run.stop,
+            done: Some(run.done),
         }
     }
 

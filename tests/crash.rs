@@ -1,23 +1,25 @@
 //! Crashes lose nothing: many scanners scan concurrently, the real server binary is killed with
 //! SIGKILL mid-run and restarted on the same data, and then the bills must hold every
 //! acknowledged scan exactly once, every unacknowledged one at most once, and a retry of every
-//! scan with its `scan_id` must add nothing beyond the set of distinct scans attempted.
+//! scan with its `scan_id` must add nothing beyond the set of distinct scans attempted. The
+//! same for payments at three tills at once, whose receipt numbers must then run 1..=N with
+//! no gap and no repeat.
 //!
 //! The server runs as a child process: `TILLWAY_BIN` if set (CI: `target/release/tillway`),
 //! else the binary cargo built for this test. SQLite always; PostgreSQL with
-//! `TEST_DATABASE_URL=postgres://…/postgres` (a fresh `crash_<random>` database, dropped after),
-//! skipped with a notice when unset unless `TILLWAY_REQUIRE_POSTGRES=1`.
+//! `TEST_DATABASE_URL=postgres://…/postgres` (a fresh `tillway_test_<random>` database, dropped
+//! after), skipped with a notice when unset unless `TILLWAY_REQUIRE_POSTGRES=1`.
 //!
 //! Bounded in time: every network await has a timeout, and so has every phase. Unix only
 //! (SIGKILL).
 
 #![cfg(unix)]
 
+mod support;
+
 use std::collections::{BTreeMap, HashMap};
-use std::net::TcpListener;
 use std::os::unix::process::ExitStatusExt as _;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Duration;
@@ -27,6 +29,9 @@ use tillway::domain::demo;
 use tillway::domain::gtin::{Item, resolve};
 use tillway::domain::product::Pricing;
 use tokio::time::{sleep, timeout};
+
+use support::process::Server;
+use support::{Engine, TestDb};
 
 /// Trolleys the demo store has (1–20), each with its own scanner gun.
 const TROLLEYS: u32 = 20;
@@ -55,12 +60,11 @@ async fn sqlite_sigkill_loses_no_acknowledged_scan() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn postgres_sigkill_loses_no_acknowledged_scan() {
-    let Some(pg) = PgDb::fresh().await else {
+    let Some(db) = TestDb::fresh(Engine::Postgres).await else {
         return;
     };
     let _one = ONE_AT_A_TIME.lock().await;
-    let data = tempfile::tempdir().expect("temp dir");
-    crash_run("postgres", data.path(), Some(&pg.url)).await;
+    crash_run("postgres", db.data_dir.path(), Some(&db.url)).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -72,12 +76,27 @@ async fn sqlite_sigkill_keeps_queues_and_payments() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn postgres_sigkill_keeps_queues_and_payments() {
-    let Some(pg) = PgDb::fresh().await else {
+    let Some(db) = TestDb::fresh(Engine::Postgres).await else {
         return;
     };
     let _one = ONE_AT_A_TIME.lock().await;
+    trips_run("postgres", db.data_dir.path(), Some(&db.url)).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_13_sqlite_sigkill_right_after_collecting_keeps_trolleys_going_home() {
+    let _one = ONE_AT_A_TIME.lock().await;
     let data = tempfile::tempdir().expect("temp dir");
-    trips_run("postgres", data.path(), Some(&pg.url)).await;
+    collect_run("sqlite", data.path(), None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_13_postgres_sigkill_right_after_collecting_keeps_trolleys_going_home() {
+    let Some(db) = TestDb::fresh(Engine::Postgres).await else {
+        return;
+    };
+    let _one = ONE_AT_A_TIME.lock().await;
+    collect_run("postgres", db.data_dir.path(), Some(&db.url)).await;
 }
 
 /// Fast simulated time (trolleys reach their tills within seconds) and quick tills.
@@ -252,7 +271,8 @@ async fn cashier(
 
 /// Trolleys queue at the three tills; a SIGKILL keeps every queue in order; cashiers then pay
 /// concurrently and a second SIGKILL mid-payments loses no acknowledged payment and doubles
-/// no retried one.
+/// no retried one; and the receipt numbers of all payments are 1..=N, each acknowledged
+/// payment's among them (issue 13).
 async fn trips_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
     let codes = plain_codes();
     let http = reqwest::Client::builder()
@@ -261,11 +281,11 @@ async fn trips_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
         .expect("http client");
     let mut server = Server::start_with(data_dir, database_url, FAST).await;
     let creds = server.credentials();
-    let admin = creds["admin"].as_str().expect("admin token").to_owned();
+    let admin = creds.admin.clone();
     // 1. Fill and check out trolleys 1..=12, in a mixed order.
     let order: Vec<u32> = (1..=SHOPPERS).map(|i| (i * 5) % SHOPPERS + 1).collect();
     for &n in &order {
-        let token = scanner_token(&creds, n);
+        let token = support::creds::scanner(&creds, n.into());
         for i in 0..3 {
             let (code, _) = &codes[(n as usize * 3 + i) % codes.len()];
             let (status, body) = call(
@@ -455,6 +475,227 @@ async fn trips_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
         "{engine}: {} payments recorded once each after the SIGKILL and two retries",
         first.len()
     );
+
+    // 5. Receipts: every payment — acknowledged before the SIGKILL, in flight when it came, or
+    //    made by a retry after it — has its own receipt, and their numbers are exactly
+    //    1..=N: the kill opened no gap and no number was given twice.
+    let mut numbers = std::collections::BTreeSet::new();
+    for answer in first.values() {
+        let n = answer["receipt_number"].as_i64().expect("receipt_number");
+        assert!(numbers.insert(n), "{engine}: receipt number {n} twice");
+        let text = receipt_text(&http, &server.base, &answer["bill_id"], &admin).await;
+        assert!(
+            text.lines()
+                .any(|l| l.starts_with(&format!("Receipt {n} "))),
+            "{engine}: the receipt of {answer} is not number {n}:\n{text}"
+        );
+    }
+    for p in &acked {
+        let Outcome::Acked(answer) = &p.outcome else {
+            unreachable!()
+        };
+        let n = answer["receipt_number"].as_i64().expect("receipt_number");
+        assert!(
+            numbers.contains(&n),
+            "{engine}: acknowledged {answer} lost its receipt"
+        );
+    }
+    let expected: std::collections::BTreeSet<i64> = (1..=first.len() as i64).collect();
+    assert_eq!(numbers, expected, "{engine}: receipt numbers have a gap");
+    eprintln!(
+        "{engine}: receipts 1..={} after the SIGKILL, {} of them acknowledged before it",
+        first.len(),
+        acked.len()
+    );
+    drop(server);
+}
+
+/// The text receipt of bill `bill` (200, else the test fails).
+async fn receipt_text(http: &reqwest::Client, base: &str, bill: &Value, token: &str) -> String {
+    let res = timeout(
+        REQUEST_TIMEOUT,
+        http.get(format!("{base}/api/v1/bills/{bill}/receipt"))
+            .bearer_auth(token)
+            .header("accept", "text/plain")
+            .send(),
+    )
+    .await
+    .expect("receipt in time")
+    .expect("receipt answered");
+    let status = res.status().as_u16();
+    let text = res.text().await.expect("receipt body");
+    assert_eq!(status, 200, "receipt of bill {bill}: {text}");
+    text
+}
+
+/// Issue 13: three trolleys are collected at the pickup bay and the server is killed the moment
+/// the last collect is answered. After the restart none is back at the pickup bay: each is
+/// returning or parked, they all park, no two overlap, and collecting again is a repeat.
+async fn collect_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
+    let codes = plain_codes();
+    let http = reqwest::Client::builder()
+        .timeout(REQUEST_TIMEOUT)
+        .build()
+        .expect("http client");
+    let mut server = Server::start_with(data_dir, database_url, FAST).await;
+    let creds = server.credentials();
+    let admin = creds.admin.clone();
+    let post = |base: &str, path: String, token: String, body: Option<Value>| {
+        let (http, base) = (http.clone(), base.to_owned());
+        async move {
+            timeout(
+                REQUEST_TIMEOUT,
+                call(
+                    &http,
+                    reqwest::Method::POST,
+                    format!("{base}{path}"),
+                    &token,
+                    body,
+                ),
+            )
+            .await
+            .expect("answer in time")
+            .expect("answered")
+        }
+    };
+    let ours = [1u32, 2, 3];
+    for n in ours {
+        let token = support::creds::scanner(&creds, n.into());
+        let (code, _) = &codes[n as usize % codes.len()];
+        let body = json!({"scan_id": format!("c-{n}"), "code": code});
+        let scan = post(
+            &server.base,
+            format!("/api/v1/trolleys/{n}/bill/scans"),
+            token.clone(),
+            Some(body),
+        );
+        assert_eq!(scan.await.0, 201, "{engine}");
+        let checkout = post(
+            &server.base,
+            format!("/api/v1/trolleys/{n}/checkout"),
+            token,
+            None,
+        )
+        .await;
+        assert_eq!(checkout.0, 200, "{engine}: {}", checkout.1);
+    }
+    // Paid at their tills, in whatever order they get there; then at the pickup bay.
+    timeout(PHASE_TIMEOUT, async {
+        loop {
+            let mut ready = 0;
+            for n in ours {
+                let t = get_ok(&http, &server.base, &format!("/api/v1/trolleys/{n}"), &admin).await;
+                match t["phase"].as_str() {
+                    Some("at_till") => {
+                        let bill =
+                            get_ok(&http, &server.base, &format!("/api/v1/trolleys/{n}/bill"), &admin)
+                                .await;
+                        let body = json!({"trolley": n, "method": "card",
+                            "amount_minor": bill["total_minor"], "payment_id": format!("c-pay-{n}")});
+                        let (status, answer) =
+                            post(&server.base, format!("/api/v1/tills/{}/payments", t["till"]), admin.clone(), Some(body))
+                                .await;
+                        assert_eq!(status, 201, "{engine}: {answer}");
+                    }
+                    Some("ready_for_pickup") => ready += 1,
+                    _ => {}
+                }
+            }
+            if ready == ours.len() {
+                return;
+            }
+            sleep(Duration::from_millis(200)).await;
+        }
+    })
+    .await
+    .unwrap_or_else(|_| panic!("{engine}: not all at the pickup bay in time"));
+    for n in ours {
+        let token = support::creds::scanner(&creds, n.into());
+        let (status, answer) = post(
+            &server.base,
+            format!("/api/v1/trolleys/{n}/collect"),
+            token,
+            None,
+        )
+        .await;
+        assert_eq!(status, 200, "{engine}: {answer}");
+        assert_eq!(answer["already_collected"], false, "{engine}: {answer}");
+    }
+    let status = server.sigkill().expect("the server was running");
+    assert_eq!(status.signal(), Some(9), "{status}");
+
+    let server = Server::start_with(data_dir, database_url, FAST).await;
+    for n in ours {
+        let t = get_ok(
+            &http,
+            &server.base,
+            &format!("/api/v1/trolleys/{n}"),
+            &admin,
+        )
+        .await;
+        assert!(
+            matches!(t["phase"].as_str(), Some("returning" | "parked")),
+            "{engine}: trolley {n} after the SIGKILL: {t}"
+        );
+    }
+    let all = timeout(PHASE_TIMEOUT, async {
+        loop {
+            let all = get_ok(&http, &server.base, "/api/v1/trolleys", &admin).await;
+            let parked = all
+                .as_array()
+                .expect("trolleys")
+                .iter()
+                .filter(|t| t["phase"] == "parked")
+                .count();
+            if parked == ours.len() {
+                return all;
+            }
+            sleep(Duration::from_millis(200)).await;
+        }
+    })
+    .await
+    .unwrap_or_else(|_| panic!("{engine}: not all parked in time:\n{}", server.log()));
+    let at: Vec<(u64, f64, f64)> = all
+        .as_array()
+        .expect("trolleys")
+        .iter()
+        .map(|t| {
+            let p = &t["pose"];
+            (
+                t["number"].as_u64().unwrap(),
+                p["x"].as_f64().unwrap(),
+                p["y"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    for (i, a) in at.iter().enumerate() {
+        for b in &at[i + 1..] {
+            let d = (a.1 - b.1).hypot(a.2 - b.2);
+            assert!(
+                d >= 0.5,
+                "{engine}: trolleys {} and {} overlap: {d} m apart",
+                a.0,
+                b.0
+            );
+        }
+    }
+    for n in ours {
+        let token = support::creds::trolley(&creds, n.into());
+        let (status, answer) = post(
+            &server.base,
+            format!("/api/v1/trolleys/{n}/collect"),
+            token,
+            None,
+        )
+        .await;
+        assert_eq!(status, 200, "{engine}: {answer}");
+        assert_eq!(
+            answer,
+            json!({"trolley": n, "phase": "parked", "already_collected": true}),
+            "{engine}"
+        );
+    }
+    eprintln!("{engine}: 3 collected trolleys went home across the SIGKILL and parked apart");
     drop(server);
 }
 
@@ -497,7 +738,7 @@ async fn crash_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
     let stop = Arc::new(AtomicBool::new(false));
     let mut tasks = Vec::new();
     for trolley in 1..=TROLLEYS {
-        let token = scanner_token(&creds, trolley);
+        let token = support::creds::scanner(&creds, trolley.into());
         for worker in 0..TASKS_PER_TROLLEY {
             tasks.push(tokio::spawn(scanner(
                 http.clone(),
@@ -564,7 +805,7 @@ async fn crash_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
     // 2. Restart on the same data: acknowledged scans once each, the rest at most once.
     let mut server = Server::start(data_dir, database_url).await;
     let creds = server.credentials();
-    let admin = creds["admin"].as_str().expect("admin token").to_owned();
+    let admin = creds.admin.clone();
     let acked_per = count(
         attempts
             .iter()
@@ -613,7 +854,7 @@ async fn crash_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
     // 3. Retry every scan, twice, with its scan_id: the first answers come back unchanged and
     //    the bills end up with exactly the distinct scans attempted.
     let tokens: HashMap<u32, String> = (1..=TROLLEYS)
-        .map(|n| (n, scanner_token(&creds, n)))
+        .map(|n| (n, support::creds::scanner(&creds, n.into())))
         .collect();
     let mut first_answers: HashMap<String, Value> = HashMap::new();
     for round in 1..=2 {
@@ -818,197 +1059,4 @@ fn plain_codes() -> Arc<Vec<(String, String)>> {
         .take(40)
         .collect();
     Arc::new(codes)
-}
-
-fn scanner_token(creds: &Value, n: u32) -> String {
-    creds["scanners"][n.to_string()]
-        .as_str()
-        .unwrap_or_else(|| panic!("scanner token of trolley {n} in the credentials"))
-        .to_owned()
-}
-
-/// The server binary as a child process; SIGKILLed when dropped.
-struct Server {
-    child: Option<Child>,
-    base: String,
-    data_dir: PathBuf,
-}
-
-impl Server {
-    /// Starts the binary on a free port and waits until `/api/v1/ready` answers 200.
-    async fn start(data_dir: &Path, database_url: Option<&str>) -> Server {
-        Self::start_with(data_dir, database_url, &[]).await
-    }
-
-    /// [`Server::start`] with extra settings.
-    async fn start_with(
-        data_dir: &Path,
-        database_url: Option<&str>,
-        extra: &[(&str, &str)],
-    ) -> Server {
-        let bin = std::env::var_os("TILLWAY_BIN")
-            .map(PathBuf::from)
-            .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_tillway")));
-        let port = free_port();
-        let log = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(data_dir.join("server.log"))
-            .expect("server log");
-        let mut cmd = Command::new(&bin);
-        cmd.arg("serve")
-            .env("TILLWAY_BIND", format!("127.0.0.1:{port}"))
-            .env("TILLWAY_DATA_DIR", data_dir)
-            .env("TILLWAY_DEMO", "1")
-            // No living demo: simulated shoppers would check out the bills being scanned.
-            .env("TILLWAY_SIM_SHOPPERS", "0")
-            .env("TILLWAY_SIM_CASHIER", "0")
-            .env("RUST_LOG", "warn")
-            .env_remove("TILLWAY_PUBLIC_URL")
-            .env_remove("TILLWAY_DEMO_PRODUCTS")
-            .envs(extra.iter().copied())
-            .stdin(Stdio::null())
-            .stdout(log.try_clone().expect("log handle"))
-            .stderr(log);
-        match database_url {
-            Some(url) => cmd.env("DATABASE_URL", url),
-            None => cmd.env_remove("DATABASE_URL"),
-        };
-        let child = cmd
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {}: {e}", bin.display()));
-        let mut server = Server {
-            child: Some(child),
-            base: format!("http://127.0.0.1:{port}"),
-            data_dir: data_dir.to_owned(),
-        };
-        let probe = reqwest::Client::builder()
-            .timeout(Duration::from_secs(2))
-            .build()
-            .expect("http client");
-        for _ in 0..600 {
-            if let Some(status) = server
-                .child
-                .as_mut()
-                .and_then(|c| c.try_wait().ok().flatten())
-            {
-                panic!("the server exited with {status}:\n{}", server.log());
-            }
-            let url = format!("{}/api/v1/ready", server.base);
-            if let Ok(r) = probe.get(url).send().await
-                && r.status() == 200
-            {
-                return server;
-            }
-            sleep(Duration::from_millis(100)).await;
-        }
-        panic!("the server was not ready in 60 s:\n{}", server.log());
-    }
-
-    fn credentials(&self) -> Value {
-        let path = self.data_dir.join("demo-credentials.json");
-        let text = std::fs::read_to_string(&path)
-            .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
-        let creds: Value = serde_json::from_str(&text).expect("credentials JSON");
-        assert_eq!(
-            creds["base_url"],
-            self.base.as_str(),
-            "base_url follows the bind"
-        );
-        creds
-    }
-
-    fn log(&self) -> String {
-        std::fs::read_to_string(self.data_dir.join("server.log")).unwrap_or_default()
-    }
-
-    /// SIGKILL (what `Child::kill` sends on Unix) and reap; how it ended, if it was running.
-    fn sigkill(&mut self) -> Option<ExitStatus> {
-        let mut c = self.child.take()?;
-        let _ = c.kill();
-        c.wait().ok()
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.sigkill();
-    }
-}
-
-/// A port nobody listens on right now (the OS's pick, released at once).
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .expect("a free port")
-        .port()
-}
-
-/// A fresh PostgreSQL database `crash_<random>`, dropped (forcibly) on drop.
-struct PgDb {
-    url: String,
-    maint: String,
-    name: String,
-}
-
-impl PgDb {
-    async fn fresh() -> Option<PgDb> {
-        let Some(maint) = std::env::var("TEST_DATABASE_URL")
-            .ok()
-            .filter(|u| u.starts_with("postgres"))
-        else {
-            if std::env::var("TILLWAY_REQUIRE_POSTGRES").is_ok_and(|v| v == "1") {
-                panic!("TILLWAY_REQUIRE_POSTGRES=1 but TEST_DATABASE_URL is not a postgres URL");
-            }
-            eprintln!("notice: skipping the PostgreSQL crash test: TEST_DATABASE_URL is not set");
-            return None;
-        };
-        use sqlx::{Connection, Executor};
-        sqlx::any::install_default_drivers();
-        let name = format!("crash_{}", hex::encode(rand::random::<[u8; 8]>()));
-        let mut conn = timeout(REQUEST_TIMEOUT, sqlx::AnyConnection::connect(&maint))
-            .await
-            .expect("connect in time")
-            .expect("connect to TEST_DATABASE_URL");
-        timeout(
-            REQUEST_TIMEOUT,
-            conn.execute(sqlx::AssertSqlSafe(format!("create database {name}"))),
-        )
-        .await
-        .expect("create in time")
-        .expect("create the crash database");
-        let _ = conn.close().await;
-        let base = maint.split('?').next().unwrap_or(&maint);
-        let (prefix, _) = base.rsplit_once('/').expect("database URL with a path");
-        Some(PgDb {
-            url: format!("{prefix}/{name}"),
-            maint,
-            name,
-        })
-    }
-}
-
-impl Drop for PgDb {
-    fn drop(&mut self) {
-        let (maint, name) = (self.maint.clone(), self.name.clone());
-        // Drop runs inside the test's runtime: use a thread with its own.
-        let _ = std::thread::spawn(move || {
-            let rt = tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-                .expect("runtime");
-            rt.block_on(async move {
-                use sqlx::{Connection, Executor};
-                let Ok(Ok(mut c)) =
-                    timeout(REQUEST_TIMEOUT, sqlx::AnyConnection::connect(&maint)).await
-                else {
-                    return;
-                };
-                let drop_db = format!("drop database if exists {name} with (force)");
-                let _ = timeout(REQUEST_TIMEOUT, c.execute(sqlx::AssertSqlSafe(drop_db))).await;
-                let _ = c.close().await;
-            });
-        })
-        .join();
-    }
 }

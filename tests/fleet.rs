@@ -135,11 +135,28 @@ fn full_trip() -> Vec<Option<TripPhase>> {
         ToPickup,
         ReadyForPickup,
         Released,
+        Returning,
+        Parked,
     ]
     .into_iter()
     .map(Some)
-    .chain([None])
     .collect()
+}
+
+/// The phases of a whole trip up to its end: collected (`released`) and, if the run went on
+/// that long, back to the bay (`returning`) and parked there.
+fn assert_trip_to_its_end(phases: &[Option<TripPhase>], n: u32) {
+    let full = full_trip();
+    let released = full.len() - 2;
+    assert!(
+        phases.len() >= released && phases.len() <= full.len() && phases == &full[..phases.len()],
+        "trolley {n}: {phases:?}"
+    );
+}
+
+/// Whether a trip is over (or there is none): released, returning to the bay, parked.
+fn over(phase: Option<TripPhase>) -> bool {
+    phase.is_none_or(TripPhase::is_over)
 }
 
 #[tokio::test(start_paused = true)]
@@ -165,7 +182,7 @@ async fn one_trolley_drives_from_an_aisle_to_a_till_in_phase_order() {
         match phases.last() {
             Some(Some(TripPhase::AtTill)) => fleet.paid(7).await.unwrap(),
             Some(Some(TripPhase::ReadyForPickup)) => fleet.taken(7).await.unwrap(),
-            Some(None) => break,
+            Some(Some(TripPhase::Parked)) => break,
             _ => {}
         }
     }
@@ -175,7 +192,14 @@ async fn one_trolley_drives_from_an_aisle_to_a_till_in_phase_order() {
     // It was at the till it was sent to, within the stop tolerance, before leaving.
     let (records, _) = run.store.load();
     let last = records.iter().find(|r| r.trolley == 7).unwrap();
-    assert_eq!(last.trip.unwrap().phase, TripPhase::Released);
+    assert_eq!(last.trip.unwrap().phase, TripPhase::Parked);
+    // Parked on a spot of the trolley bay.
+    let at = fleet.trolley(7).await.unwrap().pose;
+    let spot = fleet.map().bay[last.trip.unwrap().spot.unwrap() as usize];
+    assert!(
+        (spot - nalgebra::Point2::new(at.x, at.y)).norm() <= fleet.config().spot_tolerance_m,
+        "parked at {at:?}, its spot is {spot:?}"
+    );
     run.stop().await;
 }
 
@@ -217,7 +241,7 @@ async fn thirty_trolleys_all_reach_a_till_and_get_paid_without_touching() {
         ours.iter().all(|n| {
             phases
                 .get(n)
-                .is_some_and(|p| p.last() == Some(&None) && p.len() > 2)
+                .is_some_and(|p| p.last().is_some_and(|l| over(*l)) && p.len() > 2)
         })
     };
     while !done(&phases) {
@@ -293,7 +317,7 @@ async fn thirty_trolleys_all_reach_a_till_and_get_paid_without_touching() {
         }
     }
     for n in &ours {
-        assert_eq!(phases[n], full_trip(), "trolley {n}");
+        assert_trip_to_its_end(&phases[n], *n);
     }
     eprintln!(
         "30 trolleys done after {:.0} s simulated; closest: trolleys {worst_pair:.3} m, \
@@ -377,7 +401,7 @@ async fn closing_a_till_sends_its_queue_to_the_others() {
         DirectShop::new(fleet.clone()),
         DirectCashier(fleet.clone()),
     );
-    until(fleet, 30_000, |s| (1..=5).all(|n| phase_of(s, n).is_none())).await;
+    until(fleet, 30_000, |s| (1..=5).all(|n| over(phase_of(s, n)))).await;
     run.stop().await;
 }
 
@@ -499,7 +523,7 @@ async fn restore_puts_queued_trolleys_back_in_their_queue() {
         DirectShop::new(fleet.clone()),
         DirectCashier(fleet.clone()),
     );
-    until(fleet, 30_000, |s| (1..=5).all(|n| phase_of(s, n).is_none())).await;
+    until(fleet, 30_000, |s| (1..=5).all(|n| over(phase_of(s, n)))).await;
     run.stop().await;
 }
 
@@ -739,6 +763,255 @@ async fn a_trolley_walled_in_by_standing_trolleys_plans_round_them() {
             .find(|t| t.number == 10 + k as u32)
             .unwrap();
         assert_eq!([t.pose.x, t.pose.y], *p, "the wall stood still");
+    }
+    run.stop().await;
+}
+
+/// Walks a simulated shopper (`source`) from `from` to `to` in its own task.
+fn spawn_walker(
+    fleet: &Fleet,
+    sim_cfg: &SimConfig,
+    source: u64,
+    speed_mps: Real,
+    from: [Real; 2],
+    to: [Real; 2],
+) -> tokio::task::JoinHandle<nalgebra::Point2<Real>> {
+    let (fleet, sim_cfg) = (fleet.clone(), sim_cfg.clone());
+    tokio::spawn(async move {
+        let (from, to) = (
+            nalgebra::Point2::new(from[0], from[1]),
+            nalgebra::Point2::new(to[0], to[1]),
+        );
+        sim::walk(&fleet, &sim_cfg, source, speed_mps, from, to).await
+    })
+}
+
+fn dist(a: [Real; 2], b: [Real; 2]) -> Real {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+#[tokio::test(start_paused = true)]
+async fn issue_11_a_walker_goes_round_a_parked_trolley_keeping_the_comfort_distance() {
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    // Trolley 5 parked in the middle of the aisle between gondolas 1 and 3 (x 6–10, y 5–15);
+    // a shopper walks up the aisle through where it stands.
+    let parked = [8.0, 10.0];
+    fleet.add_trolley(5, Some(parked)).await.unwrap();
+    let sim_cfg = SimConfig {
+        walk_round_trolleys: true,
+        ..SimConfig::default()
+    };
+    let (from, to) = ([8.0, 6.0], [8.0, 14.0]);
+    let walker = spawn_walker(fleet, &sim_cfg, 77, 1.5, from, to);
+    let (mut closest, mut ticks) = (Real::INFINITY, 0u32);
+    let mut aside: Real = 0.0;
+    while !walker.is_finished() {
+        tokio::time::sleep(tick(fleet)).await;
+        ticks += 1;
+        assert!(ticks < 300, "the walk never ends");
+        let people = fleet.people();
+        let Some(&(at, _, r)) = people.first() else {
+            continue;
+        };
+        assert_eq!(people.len(), 1);
+        // Footprint to footprint, every tick.
+        let gap = dist(at, parked) - R - r;
+        assert!(
+            gap >= sim_cfg.comfort_m - EPS,
+            "the walker came {gap:.3} m from the parked trolley at {at:?} (tick {ticks})"
+        );
+        closest = closest.min(gap);
+        aside = aside.max((at[0] - parked[0]).abs());
+    }
+    let end = walker.await.unwrap();
+    assert!(dist([end.x, end.y], to) < EPS, "it got there: {end:?}");
+    assert!(aside > 0.9, "it went round, {aside:.2} m aside");
+    // Straight on it is 8 m (5.3 s at 1.5 m/s): the detour costs little, and it never waited.
+    assert!(ticks <= 60, "{ticks} ticks");
+    let board = fleet.board();
+    assert_eq!(
+        [board[0].pos.x, board[0].pos.y],
+        parked,
+        "the trolley stood"
+    );
+    eprintln!(
+        "walked round the parked trolley in {:.1} s; closest footprint gap {closest:.3} m",
+        f64::from(ticks) * 0.1
+    );
+    run.stop().await;
+}
+
+#[tokio::test(start_paused = true)]
+async fn issue_11_a_walker_crossing_a_moving_trolleys_way_never_stops() {
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    // Trolley 1 drives east along the cross aisle (y 15–25, open floor) from x 12 to x 26; a
+    // shopper crosses its way northwards at x 19, at 1.5 m/s, timed to meet it.
+    fleet.add_trolley(1, Some([12.0, 20.0])).await.unwrap();
+    fleet.drive_to(1, [26.0, 20.0]).await.unwrap();
+    let sim_cfg = SimConfig {
+        walk_round_trolleys: true,
+        ..SimConfig::default()
+    };
+    let speed: Real = 1.5;
+    let (from, to) = ([19.0, 16.0], [19.0, 24.0]);
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    let trolley = |fleet: &Fleet| {
+        let e = fleet.board()[0];
+        ([e.pos.x, e.pos.y], e.vel.norm())
+    };
+    assert!(trolley(fleet).1 > 0.5, "the trolley is on its way");
+    let walker = spawn_walker(fleet, &sim_cfg, 78, speed, from, to);
+    let (mut ticks, mut moving_ticks, mut closest) = (0u32, 0u32, Real::INFINITY);
+    let mut crossed_in_front = false;
+    while !walker.is_finished() {
+        tokio::time::sleep(tick(fleet)).await;
+        ticks += 1;
+        assert!(ticks < 200, "the walk never ends");
+        let Some(&(at, v, r)) = fleet.people().first() else {
+            continue;
+        };
+        if dist(at, to) < EPS {
+            continue; // arrived: it stands
+        }
+        let (p, trolley_speed) = trolley(fleet);
+        closest = closest.min(dist(at, p) - R - r);
+        if trolley_speed >= 0.05 {
+            moving_ticks += 1;
+            let walked = (v[0].powi(2) + v[1].powi(2)).sqrt();
+            assert!(
+                (walked - speed).abs() < 1e-3,
+                "tick {ticks}: the walker at {at:?} goes {walked:.3} m/s while the trolley at \
+                 {p:?} moves at {trolley_speed:.2} m/s"
+            );
+            // Crossing the trolley's way (y 20) ahead of it, within 3 m.
+            crossed_in_front |= (at[1] - 20.0).abs() < 0.6 && (0.0..3.0).contains(&(at[0] - p[0]));
+        }
+    }
+    let end = walker.await.unwrap();
+    assert!(dist([end.x, end.y], to) < EPS, "it got there: {end:?}");
+    assert!(
+        moving_ticks > 10,
+        "the trolley moved while it walked: {moving_ticks} ticks"
+    );
+    assert!(
+        crossed_in_front,
+        "the walker crossed the moving trolley's way ahead of it"
+    );
+    // 8 m at 1.5 m/s: 5.3 s.
+    assert!(ticks <= 56, "{ticks} ticks");
+    eprintln!(
+        "crossed in {:.1} s, {moving_ticks} ticks beside a moving trolley at walking speed; \
+         closest footprint gap {closest:.3} m",
+        f64::from(ticks) * 0.1
+    );
+    run.stop().await;
+}
+
+/// Issue 13: trolleys collected at the pickup bay each drive back to a bay spot of their own —
+/// none given to two, none where a free trolley stands — and park there; a restart puts every
+/// one back on its spot, parked.
+#[tokio::test(start_paused = true)]
+async fn issue_13_collected_trolleys_park_on_spots_of_their_own_and_keep_them_over_a_restart() {
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    // Three free trolleys stand on the bay's first spots (and hold them).
+    for n in 1..=3 {
+        fleet.add_trolley(n, None).await.unwrap();
+    }
+    let ours: Vec<u32> = (10..15).collect();
+    for (n, p) in ours.iter().zip(aisle_starts(fleet, ours.len())) {
+        fleet.add_trolley(*n, Some(p)).await.unwrap();
+        fleet.start_shopping(*n).await.unwrap();
+        fleet.checkout(*n, 2).await.unwrap();
+    }
+    let mut done = false;
+    for _ in 0..30_000 {
+        tokio::time::sleep(tick(fleet)).await;
+        let snap = fleet.snapshot().await.unwrap();
+        let mut parked = 0;
+        for t in snap.trolleys.iter().filter(|t| ours.contains(&t.number)) {
+            match t.phase.phase {
+                Some(TripPhase::AtTill) => fleet.paid(t.number).await.unwrap(),
+                Some(TripPhase::ReadyForPickup) => fleet.taken(t.number).await.unwrap(),
+                Some(TripPhase::Parked) => parked += 1,
+                _ => {}
+            }
+        }
+        if parked == ours.len() {
+            done = true;
+            break;
+        }
+    }
+    assert!(
+        done,
+        "not all parked: {:?}",
+        fleet.snapshot().await.unwrap().trolleys
+    );
+    let map = fleet.map();
+    let tolerance = fleet.config().spot_tolerance_m;
+    let snap = fleet.snapshot().await.unwrap();
+    let at = |n: u32| {
+        let p = snap.trolleys.iter().find(|t| t.number == n).unwrap().pose;
+        nalgebra::Point2::new(p.x, p.y)
+    };
+    let (records, queues) = run.store.load();
+    let mut spots = BTreeMap::new();
+    for n in &ours {
+        let trip = records
+            .iter()
+            .find(|r| r.trolley == *n)
+            .unwrap()
+            .trip
+            .unwrap();
+        assert_eq!(trip.phase, TripPhase::Parked, "trolley {n}");
+        let spot = trip.spot.expect("a parked trip names its spot");
+        if let Some(other) = spots.insert(spot, *n) {
+            panic!("spot {spot} given to trolleys {other} and {n}");
+        }
+        let off = (map.bay[spot as usize] - at(*n)).norm();
+        assert!(
+            off <= tolerance,
+            "trolley {n} parked {off} m from its spot {spot}"
+        );
+    }
+    // The free trolleys kept their spots: nobody was sent onto them.
+    for free in 1..=3 {
+        for (spot, n) in &spots {
+            let d = (map.bay[*spot as usize] - at(free)).norm();
+            assert!(
+                d > 2.0 * R,
+                "trolley {n}'s spot {spot} is where trolley {free} stands"
+            );
+        }
+    }
+    let all: Vec<u32> = snap.trolleys.iter().map(|t| t.number).collect();
+    for (i, a) in all.iter().enumerate() {
+        for b in &all[i + 1..] {
+            let d = (at(*a) - at(*b)).norm();
+            assert!(d >= 2.0 * R, "trolleys {a} and {b} overlap: {d} m apart");
+        }
+    }
+    let before: Vec<(u32, u32)> = spots.iter().map(|(&spot, &n)| (n, spot)).collect();
+    run.stop().await;
+
+    // A new process (without a pose saver: each at the pose of its last record, where it
+    // arrived): every one parked on its spot, and it stays there.
+    let run = restart(records, queues).await;
+    let fleet = &run.fleet;
+    for _ in 0..50 {
+        tokio::time::sleep(tick(fleet)).await;
+    }
+    let snap = fleet.snapshot().await.unwrap();
+    for (n, spot) in before {
+        let t = snap.trolleys.iter().find(|t| t.number == n).unwrap();
+        assert_eq!(t.phase.phase, Some(TripPhase::Parked), "trolley {n}");
+        let off = (map.bay[spot as usize] - nalgebra::Point2::new(t.pose.x, t.pose.y)).norm();
+        assert!(
+            off <= tolerance,
+            "trolley {n} is {off} m from its spot {spot} after the restart"
+        );
     }
     run.stop().await;
 }

@@ -14,7 +14,7 @@
 //!
 //! Case counts are modest (a few hundred per property) so the binary stays fast.
 
-use std::path::PathBuf;
+mod support;
 
 use proptest::prelude::*;
 use serde_json::Value;
@@ -26,34 +26,13 @@ use tillway::geometry::store_map::{StoreMap, demo_store};
 use tillway::planner::scenario::Scenario;
 use tillway::planner::{FieldKind, PlannerConfig, plan};
 
+use support::scenarios;
+
 /// Longest error message a scanner screen has to show (characters).
 const SCREEN_CHARS: usize = 120;
 
 // ---------------------------------------------------------------------------------------------
 // Scenario files
-
-/// The public scenario files (`../shared/scenarios/*.json`, not `expected.json`).
-fn scenario_files() -> Vec<(String, String)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/scenarios");
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        eprintln!(
-            "notice: {} not found: mutating no scenario files",
-            dir.display()
-        );
-        return Vec::new();
-    };
-    let mut out: Vec<(String, String)> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .filter(|p| p.file_name().is_some_and(|n| n != "expected.json"))
-        .filter_map(|p| {
-            let text = std::fs::read_to_string(&p).ok()?;
-            Some((p.file_name()?.to_string_lossy().into_owned(), text))
-        })
-        .collect();
-    out.sort();
-    out
-}
 
 /// Any JSON value, nested at most a few levels.
 fn json_value() -> impl Strategy<Value = Value> {
@@ -240,7 +219,7 @@ proptest! {
         file in any::<prop::sample::Index>(),
         edits in prop::collection::vec((any::<prop::sample::Index>(), any::<u8>(), 0u8..3), 1..6),
     ) {
-        let files = scenario_files();
+        let files = scenarios::files();
         prop_assume!(!files.is_empty());
         let (_, text) = &files[file.index(files.len())];
         let mut bytes = text.as_bytes().to_vec();
@@ -264,7 +243,7 @@ proptest! {
         path in prop::collection::vec(any::<usize>(), 0..6),
         new in json_value(),
     ) {
-        let files = scenario_files();
+        let files = scenarios::files();
         prop_assume!(!files.is_empty());
         let (name, text) = &files[file.index(files.len())];
         let mut v: Value = serde_json::from_str(text).expect("public scenario is JSON");
@@ -315,7 +294,7 @@ proptest! {
         file in any::<prop::sample::Index>(),
         changes in prop::collection::vec((any::<prop::sample::Index>(), tricky_number()), 1..4),
     ) {
-        let files = scenario_files();
+        let files = scenarios::files();
         prop_assume!(!files.is_empty());
         let (name, text) = &files[file.index(files.len())];
         let mut v: Value = serde_json::from_str(text).expect("public scenario is JSON");
@@ -335,7 +314,7 @@ proptest! {
 
 #[test]
 fn every_public_scenario_file_parses() {
-    for (name, text) in scenario_files() {
+    for (name, text) in scenarios::files() {
         let sc: Scenario = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
         check_scenario(&sc);
     }

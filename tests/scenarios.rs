@@ -4,25 +4,20 @@
 //! `min_clearance_m` truthful, the hold rule kept. Plus property tests on generated floors and
 //! malformed scenarios.
 
+mod support;
+
 use proptest::prelude::*;
 use tillway::planner::scenario::{
     Goal, HoldZone, MovingShape, ObstacleKind, PlanResult, Scenario, Shape, TrolleySpec,
 };
 use tillway::planner::{FieldKind, PlanError, PlannerConfig, plan, plan_json};
 
-const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenarios");
+use support::scenarios;
 
 fn public_scenarios() -> Vec<Scenario> {
-    let Ok(entries) = std::fs::read_dir(DIR) else {
-        panic!("{DIR} not found");
-    };
-    let mut out: Vec<Scenario> = entries
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.extension().is_some_and(|x| x == "json")
-                && p.file_name().is_some_and(|n| n != "expected.json")
-        })
-        .map(|p| serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap())
+    let mut out: Vec<Scenario> = scenarios::files()
+        .into_iter()
+        .map(|(_, text)| serde_json::from_str(&text).unwrap())
         .collect();
     out.sort_by(|a, b| a.name.cmp(&b.name));
     assert!(out.len() >= 10);
@@ -103,7 +98,10 @@ fn check(sc: &Scenario, r: &PlanResult) -> (bool, f64, Vec<String>) {
         problems.push(format!("starts at {:?}", p[0]));
     }
     let vmax = f64::from(sc.trolley.max_speed);
+    let amax = sc.trolley.max_accel.map(f64::from);
     let mut min_c = f64::INFINITY;
+    // Version 2: v_k = (p_k − p_{k−1})/(t_k − t_{k−1}), v_0 = 0 (it starts at rest).
+    let mut v_prev = (0.0, 0.0);
     for (i, row) in p.iter().enumerate() {
         let [t, x, y] = row.map(f64::from);
         min_c = min_c.min(clearance(sc, x, y, t));
@@ -116,6 +114,14 @@ fn check(sc: &Scenario, r: &PlanResult) -> (bool, f64, Vec<String>) {
             if step > vmax * (t - pt) {
                 problems.push(format!("step {step} m in {} s at t={t}", t - pt));
             }
+            let v = ((x - px) / (t - pt), (y - py) / (t - pt));
+            let accel = (v.0 - v_prev.0).hypot(v.1 - v_prev.1) / (t - pt);
+            if let Some(a) = amax
+                && accel > a * (1.0 + 1e-3) + 1e-6
+            {
+                problems.push(format!("accelerates {accel:.3} m/s² at t={t} (limit {a})"));
+            }
+            v_prev = v;
             min_c = min_c.min(clearance(
                 sc,
                 (x + px) / 2.0,
@@ -164,6 +170,13 @@ fn check(sc: &Scenario, r: &PlanResult) -> (bool, f64, Vec<String>) {
     if r.reached != reached {
         problems.push(format!("reports reached={} but {reached}", r.reached));
     }
+    if min_c < 0.0 {
+        problems.push(format!("collides: {min_c:.4} m"));
+    } else if let Some(margin) = sc.trolley.clearance.map(f64::from)
+        && min_c < margin - 1e-6
+    {
+        problems.push(format!("inside the margin: {min_c:.4} m < {margin} m"));
+    }
     if (f64::from(r.min_clearance_m) - min_c).abs() > 1e-3 {
         problems.push(format!(
             "reports min_clearance_m={} but recomputed {min_c}",
@@ -190,6 +203,36 @@ fn improved_planner_solves_every_public_scenario() {
     }
 }
 
+/// The public scenarios as a physical trolley must drive them: version 2, `max_accel` 1.5 m/s²
+/// and `clearance` 0.05 m.
+fn physical(sc: &Scenario) -> Scenario {
+    let mut sc = sc.clone();
+    sc.trolley.max_accel = Some(1.5);
+    sc.trolley.clearance = Some(0.05);
+    sc
+}
+
+#[test]
+fn improved_planner_solves_every_public_scenario_as_a_physical_trolley() {
+    let cfg = PlannerConfig::default();
+    let mut failures = Vec::new();
+    for sc in public_scenarios().iter().map(physical) {
+        let r = plan(&sc, &cfg, FieldKind::Improved).unwrap_or_else(|e| panic!("{}: {e}", sc.name));
+        let (reached, min_c, problems) = check(&sc, &r);
+        if !reached || !problems.is_empty() {
+            failures.push(format!(
+                "{}: reached {reached}, clearance {min_c:.3}, {problems:?}",
+                sc.name
+            ));
+        }
+        // It starts from rest and comes to rest on the last goal.
+        let last = r.path[r.path.len() - 1];
+        let before = r.path[r.path.len() - 2];
+        assert_eq!(&last[1..], &before[1..], "{} ends moving", sc.name);
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 #[test]
 fn classic_baseline_is_truthful_and_never_collides() {
     let cfg = PlannerConfig::default();
@@ -210,9 +253,10 @@ fn classic_baseline_is_truthful_and_never_collides() {
 
 #[test]
 fn improved_arrives_near_the_earliest_time_on_a_near_shortest_path() {
-    let expected: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(format!("{DIR}/expected.json")).unwrap())
-            .unwrap();
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(scenarios::dir().join("expected.json")).unwrap(),
+    )
+    .unwrap();
     for sc in public_scenarios() {
         let r = plan(&sc, &PlannerConfig::default(), FieldKind::Improved).unwrap();
         let e = &expected[&sc.name];
@@ -248,6 +292,8 @@ fn base() -> Scenario {
             start: [1.0, 1.0],
             radius: 0.25,
             max_speed: 1.2,
+            max_accel: None,
+            clearance: None,
         },
         goals: vec![Goal {
             at: [8.0, 8.0],
@@ -482,6 +528,8 @@ fn floor() -> impl Strategy<Value = Floor> {
                         start: [1.0, 1.0],
                         radius: 0.25,
                         max_speed: 1.2,
+                        max_accel: None,
+                        clearance: None,
                     },
                     goals: vec![Goal {
                         at: goals[goal_pick],
@@ -507,6 +555,212 @@ fn goal_left_free(sc: &Scenario) -> bool {
     })
 }
 
+// ---- a feasibility oracle, independent of the planner ----
+
+/// Whether a scenario can be solved at all, and how early: the set of grid cells the trolley
+/// can occupy grows by one move per macro step and is cut by the obstacles of that moment,
+/// each inflated by the trolley's radius plus `margin_m` (reachable-set propagation in
+/// space-time, as an outside checker does it). A floor it cannot solve is not held against the
+/// planner. Single-goal scenarios without a hold rule only. Answers the earliest arrival [s].
+fn feasible(sc: &Scenario, margin_m: f64) -> Option<f64> {
+    const CELL: f64 = 0.1;
+    assert_eq!(sc.goals.len(), 1, "the oracle takes one goal");
+    assert!(sc.goals[0].hold_while_occupied.is_none());
+    let [lo, hi] = sc.bounds.map(|p| p.map(f64::from));
+    let (w, h) = (
+        ((hi[0] - lo[0]) / CELL).floor() as usize,
+        ((hi[1] - lo[1]) / CELL).floor() as usize,
+    );
+    let centre = |i: usize, j: usize| {
+        (
+            lo[0] + (j as f64 + 0.5) * CELL,
+            lo[1] + (i as f64 + 0.5) * CELL,
+        )
+    };
+    let r = f64::from(sc.trolley.radius) + margin_m;
+    let static_free: Vec<bool> = (0..h * w)
+        .map(|k| {
+            let (x, y) = centre(k / w, k % w);
+            let walls = (x - lo[0]).min(hi[0] - x).min(y - lo[1]).min(hi[1] - y);
+            walls >= r && sc.static_obstacles.iter().all(|s| signed(s, x, y) >= r)
+        })
+        .collect();
+    let (vmax, dt) = (f64::from(sc.trolley.max_speed), f64::from(sc.dt));
+    let m = (CELL * 1.5 / (vmax * dt)).ceil().max(1.0);
+    let step = m * dt;
+    let reach = vmax * step / CELL;
+    let offsets: Vec<(i64, i64)> = {
+        let k = reach.floor() as i64;
+        (-k..=k)
+            .flat_map(|dy| (-k..=k).map(move |dx| (dx, dy)))
+            .filter(|&(dx, dy)| ((dx * dx + dy * dy) as f64) <= reach * reach + 1e-6)
+            .collect()
+    };
+    let free_at = |t: f64| -> Vec<bool> {
+        let mut free = static_free.clone();
+        for o in &sc.dynamic_obstacles {
+            for tt in [t, t - step / 2.0] {
+                let (ox, oy) = offset(o, tt.max(0.0));
+                let Shape::Circle { center, radius } = &o.shape else {
+                    panic!("the oracle takes round people");
+                };
+                let (cx, cy) = (f64::from(center[0]) + ox, f64::from(center[1]) + oy);
+                let rr = f64::from(*radius) + r;
+                for (k, cell) in free.iter_mut().enumerate() {
+                    let (x, y) = centre(k / w, k % w);
+                    if (x - cx).abs() < rr && (y - cy).abs() < rr && (x - cx).hypot(y - cy) < rr {
+                        *cell = false;
+                    }
+                }
+            }
+        }
+        free
+    };
+    let [sx, sy] = sc.trolley.start.map(f64::from);
+    let (i0, j0) = (
+        ((sy - lo[1]) / CELL) as usize,
+        ((sx - lo[0]) / CELL) as usize,
+    );
+    if i0 >= h || j0 >= w || !static_free[i0 * w + j0] {
+        return None;
+    }
+    let g = &sc.goals[0];
+    let (gx, gy, tol) = (
+        f64::from(g.at[0]),
+        f64::from(g.at[1]),
+        f64::from(g.tolerance),
+    );
+    let in_goal: Vec<bool> = (0..h * w)
+        .map(|k| {
+            let (x, y) = centre(k / w, k % w);
+            (x - gx).hypot(y - gy) <= tol
+        })
+        .collect();
+    let mut set = vec![false; h * w];
+    set[i0 * w + j0] = true;
+    let steps = (f64::from(sc.max_time_s) / step) as usize;
+    for k in 1..=steps {
+        let t = k as f64 * step;
+        let free = free_at(t);
+        let mut next = vec![false; h * w];
+        for (idx, _) in set.iter().enumerate().filter(|(_, s)| **s) {
+            let (i, j) = ((idx / w) as i64, (idx % w) as i64);
+            for &(dx, dy) in &offsets {
+                let (ii, jj) = (i + dy, j + dx);
+                if ii >= 0 && jj >= 0 && (ii as usize) < h && (jj as usize) < w {
+                    let n = ii as usize * w + jj as usize;
+                    next[n] = next[n] || free[n];
+                }
+            }
+        }
+        if next.iter().zip(&in_goal).any(|(a, b)| *a && *b) {
+            return Some(t);
+        }
+        if !next.iter().any(|c| *c) {
+            return None;
+        }
+        set = next;
+    }
+    None
+}
+
+/// A store aisle with people walking straight at the trolley, up to 1.5 m/s: two gondola rows
+/// make an aisle (some too narrow to pass a person in, some with a side gap to step into),
+/// the trolley starts in it near one end, the goal lies at or beyond the other, and one or two
+/// people come down the aisle on the trolley's line. A version 2 scenario: `max_accel` 1.5,
+/// `clearance` 0.05.
+fn head_on() -> impl Strategy<Value = Floor> {
+    (
+        1.4f32..3.2,                                                           // aisle width
+        10.0f32..18.0,                                                         // aisle length
+        prop::collection::vec((1.0f32..1.5, 0.0f32..4.0, -0.2f32..0.2), 1..3), // people
+        any::<bool>(),                                                         // a side gap
+        0usize..2,                                                             // goal choice
+    )
+        .prop_map(|(aisle, length, people, gap, goal_pick)| {
+            let (x0, y0) = (3.0f32, 3.0f32);
+            let (x1, y1) = (x0 + length, y0 + aisle);
+            let yc = y0 + aisle / 2.0;
+            let mut statics = Vec::new();
+            let mid = x0 + length / 2.0;
+            if gap {
+                statics.push(rect(x0, y0 - 1.0, mid - 0.9, y0));
+                statics.push(rect(mid + 0.9, y0 - 1.0, x1, y0));
+            } else {
+                statics.push(rect(x0, y0 - 1.0, x1, y0));
+            }
+            statics.push(rect(x0, y1, x1, y1 + 1.0));
+            let goals = [[x1 + 3.0, yc], [x1 - 1.0, yc]];
+            let dynamic = people
+                .iter()
+                .enumerate()
+                .map(|(k, &(speed, delay, off))| {
+                    let start = x1 + 1.0 + 2.5 * k as f32;
+                    // Walking west down the aisle until the floor's west side, then standing.
+                    let walk = (start - 1.0) / speed;
+                    MovingShape {
+                        shape: Shape::Circle {
+                            center: [start, yc + off],
+                            radius: 0.3,
+                        },
+                        velocity: [-speed, 0.0],
+                        start_after_s: delay,
+                        stop_after_s: Some(delay + walk),
+                        kind: ObstacleKind::Person,
+                    }
+                })
+                .collect();
+            Floor {
+                sc: Scenario {
+                    name: "head-on".into(),
+                    description: String::new(),
+                    bounds: [[0.0, 0.0], [x1 + 6.0, y1 + 3.0]],
+                    dt: 0.1,
+                    max_time_s: 120.0,
+                    trolley: TrolleySpec {
+                        start: [x0 + 1.0, yc],
+                        radius: 0.25,
+                        max_speed: 1.2,
+                        max_accel: Some(1.5),
+                        clearance: Some(0.05),
+                    },
+                    goals: vec![Goal {
+                        at: goals[goal_pick],
+                        tolerance: 0.2,
+                        hold_while_occupied: None,
+                    }],
+                    static_obstacles: statics,
+                    dynamic_obstacles: dynamic,
+                },
+            }
+        })
+}
+
+#[test]
+fn the_oracle_tells_solvable_from_unsolvable() {
+    // An aisle a person fills, and a trolley that cannot get out of it before the person
+    // arrives: no way. The same aisle, wide: a way.
+    let narrow = |aisle: f32| {
+        let mut sc = base();
+        sc.bounds = [[0.0, 0.0], [20.0, aisle]];
+        sc.trolley.start = [10.0, aisle / 2.0];
+        sc.goals[0].at = [19.0, aisle / 2.0];
+        sc.dynamic_obstacles = vec![MovingShape {
+            shape: Shape::Circle {
+                center: [13.0, aisle / 2.0],
+                radius: 0.3,
+            },
+            velocity: [-1.5, 0.0],
+            start_after_s: 0.0,
+            stop_after_s: None,
+            kind: ObstacleKind::Person,
+        }];
+        sc
+    };
+    assert_eq!(feasible(&narrow(1.2), 0.05), None);
+    assert!(feasible(&narrow(2.4), 0.05).is_some());
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 600, ..ProptestConfig::default() })]
 
@@ -521,6 +775,18 @@ proptest! {
         prop_assert!(problems.is_empty(), "{problems:?}");
     }
 
+    /// The same floors driven by a physical trolley (version 2: 1.5 m/s², 5 cm margin).
+    #[test]
+    fn generated_floors_are_solved_by_a_physical_trolley(f in floor()) {
+        prop_assume!(goal_left_free(&f.sc));
+        let sc = physical(&f.sc);
+        let r = plan(&sc, &PlannerConfig::default(), FieldKind::Improved);
+        let r = r.map_err(|e| TestCaseError::fail(format!("{e}")))?;
+        let (reached, min_c, problems) = check(&sc, &r);
+        prop_assert!(reached, "not reached: {:?}", sc);
+        prop_assert!(problems.is_empty(), "clearance {min_c}: {problems:?}");
+    }
+
     #[test]
     fn malformed_polygons_never_panic(pts in prop::collection::vec((-5.0f32..5.0, -5.0f32..5.0), 0..7)) {
         let mut sc = base();
@@ -533,7 +799,32 @@ proptest! {
     }
 }
 
-/// The experiment behind `PlannerConfig::gnron_exponent`'s default (README, planner section):
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// People walking straight at the trolley, up to 1.5 m/s, in aisles where the oracle finds
+    /// a way that keeps 5 cm: the planner finds one too, drivable and keeping the margin.
+    ///
+    /// The floors that once broke it (a refuge left while the next person came on, or while
+    /// the trolley still rushed into it; a refuge from the first person in the second one's
+    /// path; the only room a band a few centimetres wide beside a path) are seeds in
+    /// `scenarios.proptest-regressions`, run first every time.
+    #[test]
+    fn people_walking_straight_at_the_trolley_are_let_by(f in head_on()) {
+        prop_assume!(feasible(&f.sc, 0.05).is_some());
+        let r = plan(&f.sc, &PlannerConfig::default(), FieldKind::Improved);
+        let r = r.map_err(|e| TestCaseError::fail(format!("{e}")))?;
+        let (reached, min_c, problems) = check(&f.sc, &r);
+        prop_assert!(reached, "not reached: {}", serde_json::to_string(&f.sc).unwrap());
+        prop_assert!(
+            problems.is_empty(),
+            "clearance {min_c}: {problems:?}\n{}",
+            serde_json::to_string(&f.sc).unwrap()
+        );
+    }
+}
+
+/// The experiment behind `PlannerConfig::gnron_exponent`'s default (docs/planner.md, "Choosing the GNRON exponent n"):
 /// `cargo test --release --test scenarios -- --ignored --nocapture experiment`.
 #[test]
 #[ignore = "an experiment that prints a table, not a check"]

@@ -102,7 +102,8 @@ pub async fn current(db: &Db, trolley: i64) -> Result<Option<(BillRow, Vec<Strin
     with_events(db, row).await.map(Some)
 }
 
-/// Writes one batch — new bills, appended events, state changes — in ONE transaction.
+/// Writes one batch — new bills, appended events, state changes, a sale receipt for each
+/// payment — in ONE transaction.
 /// Returns only after the commit did (on SQLite with `synchronous=FULL`: after the fsync).
 pub async fn commit_batch(
     db: &Db,
@@ -156,6 +157,17 @@ pub async fn commit_batch(
                 .bind(now_ms);
         }
         q.execute(&mut *tx).await?;
+    }
+    // Each payment's receipt number, in the payment's own transaction (see db::receipts).
+    for e in events.iter().filter(|e| e.kind == "paid") {
+        super::receipts::issue(
+            &mut tx,
+            super::receipts::Kind::Sale,
+            e.bill_id,
+            e.payment_id.as_deref(),
+            now_ms,
+        )
+        .await?;
     }
     for h in headers {
         if let HeaderChange::State { id, state } = h {

@@ -9,6 +9,7 @@ pub mod cashiers;
 pub mod devices;
 pub mod maps;
 pub mod products;
+pub mod receipts;
 pub mod stores;
 pub mod trips;
 
@@ -108,7 +109,7 @@ impl Db {
         }
     }
 
-    /// SQLite's `journal_mode` and `synchronous` as one connection sees them (tests, README).
+    /// SQLite's `journal_mode` and `synchronous` as one connection sees them (tests, docs/operations.md).
     pub async fn sqlite_durability(&self) -> Result<Option<(String, i64)>, sqlx::Error> {
         if self.backend != Backend::Sqlite {
             return Ok(None);
@@ -135,4 +136,10 @@ pub fn now_ms() -> i64 {
         .duration_since(UNIX_EPOCH)
         .map(|d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
         .unwrap_or(0)
+}
+
+/// Whether `e` says the write conflicts with what is stored: a unique or foreign-key
+/// violation (both backends report these kinds; SQLite has no constraint names).
+pub fn is_conflict(e: &sqlx::Error) -> bool {
+    matches!(e, sqlx::Error::Database(d) if d.is_unique_violation() || d.is_foreign_key_violation())
 }

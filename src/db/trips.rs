@@ -1,12 +1,12 @@
 //! The living store's durable state: the latest trip record per trolley, its pose, and the till
-//! queues (migration 0005). [`DbTripStore`] is the fleet's `TripStore` over the database.
+//! queues (migration 0005). `runtime::trips::DbTripStore` is the fleet's `TripStore` over it.
 //!
 //! A record replaces the trolley's previous one (upsert); the queues are one row. Poses are
 //! saved twice: with every record, and by [`save_poses`] between records (see
 //! `runtime::live`), so a restart puts a moving trolley back near where it was.
 
+use crate::domain::fleet::{Pose, TripRecord};
 use crate::domain::till_queue::TillQueues;
-use crate::runtime::fleet::{Durable, Pose, StoreError, TripRecord, TripStore};
 
 use super::{Db, now_ms};
 
@@ -22,32 +22,6 @@ const UPDATE_POSE: &str = "update trip_state set pose_x = $2, pose_y = $3, headi
      where trolley = $1";
 const TRIPS: &str = "select record, pose_x, pose_y, heading_rad from trip_state order by trolley";
 const QUEUES: &str = "select queues from till_queues where id = 1";
-
-/// The fleet's [`TripStore`] over the database. Cheap to clone.
-#[derive(Debug, Clone)]
-pub struct DbTripStore {
-    db: Db,
-}
-
-impl DbTripStore {
-    /// Over `db`.
-    pub fn new(db: Db) -> Self {
-        Self { db }
-    }
-}
-
-fn store_error(e: impl std::fmt::Display) -> StoreError {
-    StoreError(e.to_string())
-}
-
-impl TripStore for DbTripStore {
-    async fn save(&self, record: &Durable) -> Result<(), StoreError> {
-        match record {
-            Durable::Trip(r) => save_trip(&self.db, r).await.map_err(store_error),
-            Durable::Queues(q) => save_queues(&self.db, q).await.map_err(store_error),
-        }
-    }
-}
 
 /// Replaces trolley `r.trolley`'s record.
 pub async fn save_trip(db: &Db, r: &TripRecord) -> Result<(), sqlx::Error> {

@@ -35,6 +35,7 @@
 //! ≤ [`MAX_LINES`] lines, weight 1..=[`MAX_WEIGHT_G`] g, prices ≤ `product::MAX_PRICE_MINOR`,
 //! ≤ [`MAX_EVENTS`] scans and voids per bill. Worst total: 500 × 999 × 10⁸ ≈ 5·10¹³ ≪ 9.2·10¹⁸.
 
+use crate::domain::actor::Actor;
 use crate::domain::gtin::{Gtin, Item, Resolution};
 use crate::domain::money::{Currency, Minor, Overflow, VatRate, vat_in_gross, weighed_price};
 use crate::domain::product::{MAX_PRICE_MINOR, Pricing, Product};
@@ -497,6 +498,9 @@ pub enum BillEvent {
         /// Cash handed over, at least `amount_minor` [minor units].
         #[serde(default, skip_serializing_if = "Option::is_none")]
         tendered_minor: Option<Minor>,
+        /// Who took it (absent in logs written before payments recorded it).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        actor: Option<Actor>,
     },
 }
 
@@ -603,6 +607,9 @@ pub struct Payment {
     /// Change given back: `tendered − amount` [minor units].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub change_minor: Option<Minor>,
+    /// Who took it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actor: Option<Actor>,
 }
 
 /// What an accepted event did: the line it touched (as it is now; `None` when the line is gone
@@ -906,6 +913,7 @@ impl Bill {
                     method,
                     till,
                     tendered_minor,
+                    actor,
                 },
                 AtTill,
             ) => {
@@ -935,6 +943,7 @@ impl Bill {
                     till: *till,
                     tendered_minor: *tendered_minor,
                     change_minor,
+                    actor: actor.clone(),
                 });
                 self.state = Paid;
                 Ok((None, false))
@@ -1342,6 +1351,7 @@ mod tests {
             method: "card".into(),
             till: None,
             tendered_minor: None,
+            actor: None,
         };
         assert_eq!(
             b.apply(&pay(Minor(1))),
@@ -1359,6 +1369,7 @@ mod tests {
                 method: "card".into(),
                 till: None,
                 tendered_minor: None,
+                actor: None,
             })
             .is_err()
         );

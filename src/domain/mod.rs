@@ -14,11 +14,17 @@
 //! * [`demo`] — the demo catalogue ([`demo::catalogue`]), [`demo::synthetic`] products for
 //!   load tests, and [`demo::code_to_scan`] (scale labels) for simulated shoppers.
 //! * [`trip`] — the trip state machine of one trolley use ([`trip::Trip`], [`trip::TripEvent`]).
+//! * [`bay`] — [`bay::BayClaims`]: which trolley holds which spot of the trolley bay.
+//! * [`fleet`] — the fleet's durable records: [`fleet::Pose`], [`fleet::TripRecord`],
+//!   [`fleet::Durable`] (what the runtime saves and a restart reads back).
 //! * [`till_queue`] — [`till_queue::TillQueues`]: FIFO per till, lane slots, the 2 m entry rule,
 //!   open/close with redistribution, and the till choice by earliest estimated finish.
 //! * [`audit`] — [`audit::decide`]: what the cashier checks (ready, partial, age check) by
 //!   configurable [`audit::AuditRules`].
 //! * [`import`] — [`import::parse_products`]: a product CSV, all rows or every bad row.
+//! * [`actor`] — [`actor::Actor`]: who did it (a cashier, a device and its role, the simulation).
+//! * [`receipt`] — [`receipt::Receipt`]: a paid bill's receipt, as 42-column text and as HTML
+//!   for an 80 mm roll, with VAT per rate.
 //!
 //! # The scan path, as a handler uses it
 //! 1. [`gtin::resolve`]`(code, &layouts)` → a [`gtin::Resolution`]; a [`gtin::CodeError`] is a 422.
@@ -30,12 +36,16 @@
 //!    says 409 or 422. `apply` changes the in-memory bill at once: if the log write can fail,
 //!    apply to a clone and keep it only after the commit (or rebuild with `Bill::from_log`).
 
+pub mod actor;
 pub mod audit;
+pub mod bay;
 pub mod bill;
 pub mod demo;
+pub mod fleet;
 pub mod gtin;
 pub mod import;
 pub mod money;
 pub mod product;
+pub mod receipt;
 pub mod till_queue;
 pub mod trip;

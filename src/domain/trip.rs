@@ -12,7 +12,12 @@
 //!    │                                  queued(0) ─CalledToTill─▶ to_till ─ArrivedAtTill─▶ at_till
 //!    └─Abandoned─▶ released   at_till ─Paid─▶ paid ─LeftForPickup─▶ to_pickup
 //!                             to_pickup ─ArrivedAtPickup─▶ ready_for_pickup ─Released─▶ released
+//!                             released ─Returning(spot)─▶ returning ─Parked─▶ parked
 //! ```
+//! A trip ends at `released` (the trolley is free): the trolley then drives itself back to a
+//! spot of the trolley bay (`returning`, its spot named) and stands there (`parked`). All three
+//! are free for the next customer: the runtime starts a new trip there (`Trip::new`), it does
+//! not step this one on.
 //! Slots are physical places along the queue lane, numbered from 0 at the head (next to the
 //! till). The customer-facing queue position (place in the FIFO) comes from
 //! `till_queue::TillQueues::position_of`, not from the slot.
@@ -41,8 +46,24 @@ pub enum TripPhase {
     ToPickup,
     /// Waiting at the pickup bay for the customer.
     ReadyForPickup,
-    /// Taken by the customer (or abandoned); the trolley is free. Final.
+    /// Taken by the customer (or abandoned); the trolley is free. It waits here for a free
+    /// spot of the trolley bay when it has none.
     Released,
+    /// Released and driving itself back to its spot of the trolley bay; free.
+    Returning,
+    /// Standing on its spot of the trolley bay; free for the next customer.
+    Parked,
+}
+
+impl TripPhase {
+    /// Whether the trip is over and the trolley free for the next customer (released,
+    /// returning to the bay, parked there): a checkout starts a new trip.
+    pub fn is_over(self) -> bool {
+        matches!(
+            self,
+            TripPhase::Released | TripPhase::Returning | TripPhase::Parked
+        )
+    }
 }
 
 impl fmt::Display for TripPhase {
@@ -57,6 +78,8 @@ impl fmt::Display for TripPhase {
             TripPhase::ToPickup => "to_pickup",
             TripPhase::ReadyForPickup => "ready_for_pickup",
             TripPhase::Released => "released",
+            TripPhase::Returning => "returning",
+            TripPhase::Parked => "parked",
         };
         f.write_str(s)
     }
@@ -103,6 +126,14 @@ pub enum TripEvent {
     Reopened,
     /// Returned without checking out: `shopping` → `released`.
     Abandoned,
+    /// Given a spot of the trolley bay to drive back to: `released` | `returning` →
+    /// `returning(spot)` (again from `returning`: its spot changed, e.g. after a restart).
+    Returning {
+        /// The bay spot (an index into the map's bay spots).
+        spot: u32,
+    },
+    /// On its bay spot: `returning(spot)` → `parked(spot)`.
+    Parked,
 }
 
 impl TripEvent {
@@ -120,6 +151,8 @@ impl TripEvent {
             TripEvent::Reassigned { .. } => "be reassigned",
             TripEvent::Reopened => "reopen",
             TripEvent::Abandoned => "be abandoned",
+            TripEvent::Returning { .. } => "return to the bay",
+            TripEvent::Parked => "park",
         }
     }
 }
@@ -158,6 +191,9 @@ pub struct Trip {
     /// The queue slot while `queued` (0 = head).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub slot: Option<u32>,
+    /// Its trolley-bay spot while `returning` or `parked` (an index into the map's bay spots).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spot: Option<u32>,
 }
 
 impl Trip {
@@ -168,6 +204,7 @@ impl Trip {
             phase: TripPhase::Shopping,
             till: None,
             slot: None,
+            spot: None,
         }
     }
 
@@ -187,27 +224,32 @@ impl Trip {
     pub fn apply(&mut self, event: &TripEvent) -> Result<(), TripError> {
         use TripEvent as E;
         use TripPhase as P;
+        let q = |phase, till, slot| (phase, till, slot, None);
         let next = match (*event, self.phase, self.slot) {
-            (E::Checkout { till }, P::Shopping, _) => (P::ToQueue, Some(till), None),
-            (E::JoinedQueue { slot }, P::ToQueue, _) => (P::Queued, self.till, Some(slot)),
+            (E::Checkout { till }, P::Shopping, _) => q(P::ToQueue, Some(till), None),
+            (E::JoinedQueue { slot }, P::ToQueue, _) => q(P::Queued, self.till, Some(slot)),
             (E::Advanced { slot }, P::Queued, Some(from)) => {
                 if slot + 1 != from {
                     return Err(TripError::Slot { from, to: slot });
                 }
-                (P::Queued, self.till, Some(slot))
+                q(P::Queued, self.till, Some(slot))
             }
-            (E::CalledToTill, P::Queued, Some(0)) => (P::ToTill, self.till, None),
+            (E::CalledToTill, P::Queued, Some(0)) => q(P::ToTill, self.till, None),
             (E::CalledToTill, P::Queued, Some(from)) => {
                 return Err(TripError::Slot { from, to: 0 });
             }
-            (E::ArrivedAtTill, P::ToTill, _) => (P::AtTill, self.till, None),
-            (E::Paid, P::AtTill, _) => (P::Paid, self.till, None),
-            (E::LeftForPickup, P::Paid, _) => (P::ToPickup, None, None),
-            (E::ArrivedAtPickup, P::ToPickup, _) => (P::ReadyForPickup, None, None),
-            (E::Released, P::ReadyForPickup, _) => (P::Released, None, None),
-            (E::Reassigned { till }, P::ToQueue | P::Queued, _) => (P::ToQueue, Some(till), None),
-            (E::Reopened, P::ToQueue | P::Queued | P::ToTill, _) => (P::Shopping, None, None),
-            (E::Abandoned, P::Shopping, _) => (P::Released, None, None),
+            (E::ArrivedAtTill, P::ToTill, _) => q(P::AtTill, self.till, None),
+            (E::Paid, P::AtTill, _) => q(P::Paid, self.till, None),
+            (E::LeftForPickup, P::Paid, _) => q(P::ToPickup, None, None),
+            (E::ArrivedAtPickup, P::ToPickup, _) => q(P::ReadyForPickup, None, None),
+            (E::Released, P::ReadyForPickup, _) => q(P::Released, None, None),
+            (E::Reassigned { till }, P::ToQueue | P::Queued, _) => q(P::ToQueue, Some(till), None),
+            (E::Reopened, P::ToQueue | P::Queued | P::ToTill, _) => q(P::Shopping, None, None),
+            (E::Abandoned, P::Shopping, _) => q(P::Released, None, None),
+            (E::Returning { spot }, P::Released | P::Returning, _) => {
+                (P::Returning, None, None, Some(spot))
+            }
+            (E::Parked, P::Returning, _) => (P::Parked, None, None, self.spot),
             (e, phase, _) => {
                 return Err(TripError::Transition {
                     phase,
@@ -215,7 +257,7 @@ impl Trip {
                 });
             }
         };
-        (self.phase, self.till, self.slot) = next;
+        (self.phase, self.till, self.slot, self.spot) = next;
         Ok(())
     }
 }
@@ -238,6 +280,8 @@ mod tests {
             LeftForPickup,
             ArrivedAtPickup,
             Released,
+            Returning { spot: 3 },
+            Parked,
         ]
     }
 
@@ -263,10 +307,54 @@ mod tests {
                 Paid,
                 ToPickup,
                 ReadyForPickup,
-                Released
+                Released,
+                Returning,
+                Parked
             ]
         );
-        assert_eq!(t.till, None);
+        assert_eq!((t.till, t.spot), (None, Some(3)));
+        assert!(t.phase.is_over());
+    }
+
+    #[test]
+    fn a_released_trolley_returns_to_its_spot_and_parks() {
+        let mut t = Trip::new(5);
+        t.apply(&TripEvent::Abandoned).unwrap();
+        assert_eq!(t.phase, TripPhase::Released);
+        // No parking before it has a spot to drive to.
+        assert_eq!(
+            t.apply(&TripEvent::Parked).unwrap_err().to_string(),
+            "trolley is released: cannot park"
+        );
+        t.apply(&TripEvent::Returning { spot: 1 }).unwrap();
+        // Its spot may change on the way (another spot after a restart).
+        t.apply(&TripEvent::Returning { spot: 4 }).unwrap();
+        assert_eq!((t.phase, t.spot), (TripPhase::Returning, Some(4)));
+        t.apply(&TripEvent::Parked).unwrap();
+        assert_eq!((t.phase, t.spot), (TripPhase::Parked, Some(4)));
+        // Parked is the end: nothing steps it on (a new trip starts afresh).
+        for e in [
+            TripEvent::Returning { spot: 2 },
+            TripEvent::Parked,
+            TripEvent::Released,
+            TripEvent::Checkout { till: 1 },
+        ] {
+            assert!(t.apply(&e).is_err(), "{e:?}");
+        }
+        assert_eq!(
+            serde_json::to_value(t).unwrap(),
+            serde_json::json!({"trolley": 5, "phase": "parked", "spot": 4})
+        );
+        // A trip saved before trips had spots reads back without one.
+        let old: Trip = serde_json::from_str(r#"{"trolley":5,"phase":"released"}"#).unwrap();
+        assert_eq!(old.spot, None);
+        for p in [
+            TripPhase::Shopping,
+            TripPhase::ReadyForPickup,
+            TripPhase::Queued,
+        ] {
+            assert!(!p.is_over(), "{p}");
+        }
     }
 
     #[test]
@@ -325,21 +413,28 @@ mod tests {
             (1u32..4).prop_map(|till| Reassigned { till }),
             Just(Reopened),
             Just(Abandoned),
+            (0u32..4).prop_map(|spot| Returning { spot }),
+            Just(Parked),
         ]
     }
 
     proptest! {
         /// Whatever arrives: refused steps change nothing, a queued trip always has a till and a
-        /// slot, only queued trips have a slot, and a released trip stays released.
+        /// slot, only queued trips have a slot, only returning and parked ones a spot, a trip
+        /// that is over stays over, and a parked trip stays parked.
         #[test]
         fn invariants_hold(events in proptest::collection::vec(any_event(), 0..60)) {
             let mut t = Trip::new(9);
             for e in &events {
                 let before = t;
-                let was_released = t.phase == TripPhase::Released;
                 if t.apply(e).is_err() { prop_assert_eq!(t, before); }
-                if was_released { prop_assert_eq!(t, before); }
+                if before.phase.is_over() { prop_assert!(t.phase.is_over()); }
+                if before.phase == TripPhase::Parked { prop_assert_eq!(t, before); }
                 prop_assert_eq!(t.slot.is_some(), t.phase == TripPhase::Queued);
+                prop_assert_eq!(
+                    t.spot.is_some(),
+                    matches!(t.phase, TripPhase::Returning | TripPhase::Parked)
+                );
                 let has_till = matches!(t.phase,
                     TripPhase::ToQueue | TripPhase::Queued | TripPhase::ToTill
                     | TripPhase::AtTill | TripPhase::Paid);

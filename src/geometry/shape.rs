@@ -11,9 +11,27 @@
 use nalgebra::{Point2, Vector2};
 use parry2d::bounding_volume::Aabb;
 use parry2d::shape::Ball;
+use serde::{Deserialize, Serialize};
 
 use super::Real;
-use crate::planner::scenario::Shape;
+
+/// A point or vector as it appears in the file: `[x, y]`, metres (or m/s for velocities).
+pub type XY = [Real; 2];
+
+/// An obstacle's shape: `{"circle": {"center": [x, y], "radius": r}}` or `{"polygon": [[x, y], …]}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Shape {
+    /// A disc.
+    Circle {
+        /// Centre [m].
+        center: XY,
+        /// Radius [m].
+        radius: Real,
+    },
+    /// A simple polygon, either orientation, not closed by repeating its first vertex.
+    Polygon(Vec<XY>),
+}
 
 /// Below this length [m] an edge or a radius counts as degenerate: far below any shelf or bin,
 /// far above f32 noise at store scale (1e-6 × 100 m).

@@ -8,7 +8,7 @@ use axum::http::header::{AUTHORIZATION, COOKIE};
 use axum::http::request::Parts;
 use axum::http::{HeaderMap, StatusCode};
 
-use crate::error::ApiError;
+use crate::http::error::ApiError;
 use crate::runtime::devices::{Principal, Role};
 use crate::runtime::limits::retry_after_secs;
 use crate::runtime::sessions::SESSION_PREFIX;

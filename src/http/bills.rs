@@ -1,4 +1,4 @@
-//! A trolley's running bill: read it, scan, void, check out.
+//! A trolley's running bill: read it, scan, void, check out; and collecting it at the pickup bay.
 
 use axum::Json;
 use axum::Router;
@@ -9,25 +9,26 @@ use serde::Deserialize;
 
 use super::auth::{TrolleyAccess, TrolleyReaders, TrolleyScanners};
 use super::extract::AppJson;
-use crate::error::ApiError;
-use crate::runtime::bills::{BillAnswer, ScanAnswer};
-use crate::runtime::shop::{self, CheckoutAnswer};
+use crate::http::error::ApiError;
+use crate::runtime::bills::{BillAnswer, Bills, ScanAnswer};
+use crate::runtime::shop::{CheckoutAnswer, CollectAnswer, Shop};
 use crate::state::AppState;
 
-/// `/api/v1/trolleys/{n}/bill…` and `/api/v1/trolleys/{n}/checkout`.
+/// `/api/v1/trolleys/{n}/bill…`, `/api/v1/trolleys/{n}/checkout` and `…/collect`.
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/api/v1/trolleys/{n}/bill", get(read))
         .route("/api/v1/trolleys/{n}/bill/scans", post(scan))
         .route("/api/v1/trolleys/{n}/bill/voids", post(void))
         .route("/api/v1/trolleys/{n}/checkout", post(checkout))
+        .route("/api/v1/trolleys/{n}/collect", post(collect))
 }
 
 async fn read(
-    State(st): State<AppState>,
+    State(bills): State<Bills>,
     access: TrolleyAccess<TrolleyReaders>,
 ) -> Result<Json<BillAnswer>, ApiError> {
-    st.bills.get(access.trolley).await.map(Json)
+    Ok(Json(bills.get(access.trolley).await?))
 }
 
 #[derive(Debug, Deserialize)]
@@ -47,28 +48,39 @@ struct VoidRequest {
 }
 
 async fn scan(
-    State(st): State<AppState>,
+    State(shop): State<Shop>,
     access: TrolleyAccess<TrolleyScanners>,
     AppJson(body): AppJson<ScanRequest>,
 ) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
-    let answer = shop::scan(&st, access.trolley, body.scan_id, &body.code, body.quantity).await?;
+    let answer = shop
+        .scan(access.trolley, body.scan_id, &body.code, body.quantity)
+        .await?;
     Ok((StatusCode::CREATED, Json(answer)))
 }
 
 async fn void(
-    State(st): State<AppState>,
+    State(shop): State<Shop>,
     access: TrolleyAccess<TrolleyScanners>,
     AppJson(body): AppJson<VoidRequest>,
 ) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
-    let answer = shop::void(&st, access.trolley, body.scan_id, &body.code).await?;
+    let answer = shop.void(access.trolley, body.scan_id, &body.code).await?;
     Ok((StatusCode::CREATED, Json(answer)))
 }
 
 /// Freezes the bill (durably), then queues the trolley at the best till and starts its drive;
 /// a retried press answers the trolley's current till (see `runtime::shop`).
 async fn checkout(
-    State(st): State<AppState>,
+    State(shop): State<Shop>,
     access: TrolleyAccess<TrolleyReaders>,
 ) -> Result<Json<CheckoutAnswer>, ApiError> {
-    shop::checkout(&st, access.trolley).await.map(Json)
+    Ok(Json(shop.checkout(access.trolley).await?))
+}
+
+/// The customer took the trolley at the pickup bay: the trip is released and the trolley drives
+/// back to the trolley bay; a repeat answers where it is now (see `runtime::shop`).
+async fn collect(
+    State(shop): State<Shop>,
+    access: TrolleyAccess<TrolleyReaders>,
+) -> Result<Json<CollectAnswer>, ApiError> {
+    Ok(Json(shop.collect(access.trolley).await?))
 }

@@ -15,12 +15,14 @@ use tower_http::set_header::SetResponseHeader;
 
 use super::auth::{Allowed, Planners, TrolleyAccess};
 use super::extract::AppJson;
+use crate::db::Db;
 use crate::domain::bill::{BillEvent, ScanId};
-use crate::error::ApiError;
 use crate::geometry::Real;
-use crate::runtime::audit::{AuditAnswer, BillLog};
-use crate::runtime::bills::ScanAnswer;
+use crate::http::error::ApiError;
+use crate::runtime::audit::{AuditAnswer, Audits, BillLog};
+use crate::runtime::bills::{Bills, ScanAnswer};
 use crate::runtime::fleet::Fleet;
+use crate::runtime::live::Live;
 use crate::state::AppState;
 
 /// `/api/v1/trolleys/{n}/audit`, `/api/v1/trolleys/{n}/bill/log`,
@@ -63,20 +65,20 @@ pub fn static_files() -> SetResponseHeader<ServeDir, HeaderValue> {
 type Cashiers = Planners;
 
 async fn audit(
-    State(st): State<AppState>,
+    State(audits): State<Audits>,
+    State(db): State<Db>,
+    State(bills): State<Bills>,
     access: TrolleyAccess<Cashiers>,
 ) -> Result<Json<AuditAnswer>, ApiError> {
-    st.audits
-        .audit(&st.db, &st.bills, access.trolley)
-        .await
-        .map(Json)
+    Ok(Json(audits.audit(&db, &bills, access.trolley).await?))
 }
 
 async fn log(
-    State(st): State<AppState>,
+    State(audits): State<Audits>,
+    State(db): State<Db>,
     access: TrolleyAccess<Cashiers>,
 ) -> Result<Json<BillLog>, ApiError> {
-    st.audits.log(&st.db, access.trolley).await.map(Json)
+    Ok(Json(audits.log(&db, access.trolley).await?))
 }
 
 /// A person on the floor as the map draws them (here and in the dashboard's `people` message).
@@ -111,10 +113,10 @@ pub(crate) fn people_now(fleet: &Fleet) -> Vec<Person> {
 
 /// Everybody the store's sensors and simulated shoppers see now (what the planners avoid).
 async fn people(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     _who: Allowed<Cashiers>,
 ) -> Result<Json<Vec<Person>>, ApiError> {
-    Ok(Json(people_now(st.live.fleet()?)))
+    Ok(Json(people_now(live.fleet()?)))
 }
 
 #[derive(Debug, Deserialize)]
@@ -128,7 +130,7 @@ struct CashierVoidRequest {
 /// Takes one unit (or a weighed / labelled item) off a line of a submitted or at-till bill.
 /// The same `scan_id` again answers the first outcome and takes nothing more.
 async fn cashier_void(
-    State(st): State<AppState>,
+    State(bills): State<Bills>,
     access: TrolleyAccess<Cashiers>,
     AppJson(body): AppJson<CashierVoidRequest>,
 ) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
@@ -138,7 +140,7 @@ async fn cashier_void(
         line: body.line,
         reason: body.reason,
     };
-    let (outcome, _) = st.bills.event(access.trolley, event).await?;
+    let (outcome, _) = bills.event(access.trolley, event).await?;
     Ok((
         StatusCode::CREATED,
         Json(ScanAnswer::from_outcome(scan_id, outcome)),

@@ -9,8 +9,8 @@ use axum::routing::get;
 
 use super::auth::Auth;
 use super::extract::AppPath;
-use crate::error::ApiError;
-use crate::runtime::catalogue::Resolved;
+use crate::http::error::ApiError;
+use crate::runtime::catalogue::{Catalogue, Resolved};
 use crate::state::AppState;
 
 /// `/api/v1/codes/{code}`.
@@ -19,9 +19,9 @@ pub fn router() -> Router<AppState> {
 }
 
 async fn resolve(
-    State(st): State<AppState>,
+    State(catalogue): State<Catalogue>,
     _auth: Auth,
     AppPath(code): AppPath<String>,
 ) -> Result<Json<Resolved>, ApiError> {
-    st.catalogue.resolve(&code).map(Json)
+    Ok(Json(catalogue.resolve(&code)?))
 }

@@ -10,8 +10,10 @@ use serde_json::{Value, json};
 
 use super::auth::{AdminRole, Allowed};
 use super::extract::{AppJson, AppPath};
-use crate::error::ApiError;
-use crate::runtime::devices::{NewDevice, Role};
+use crate::db::Db;
+use crate::http::error::ApiError;
+use crate::runtime::devices::{Devices, NewDevice, Role};
+use crate::runtime::live::Live;
 use crate::state::AppState;
 
 /// `POST /api/v1/trolleys`, `POST /api/v1/devices`, `DELETE /api/v1/devices/{id}`.
@@ -30,12 +32,14 @@ struct NewTrolley {
 }
 
 async fn create_trolley(
-    State(st): State<AppState>,
+    State(devices): State<Devices>,
+    State(db): State<Db>,
+    State(live): State<Live>,
     _admin: Allowed<AdminRole>,
     AppJson(body): AppJson<NewTrolley>,
 ) -> Result<(StatusCode, Json<Value>), ApiError> {
-    st.devices.add_trolley(&st.db, body.number).await?;
-    st.live.add_trolley(body.number).await?;
+    devices.add_trolley(&db, body.number).await?;
+    live.add_trolley(body.number).await?;
     Ok((StatusCode::CREATED, Json(json!({"number": body.number}))))
 }
 
@@ -48,27 +52,30 @@ struct DeviceRequest {
 }
 
 async fn create_device(
-    State(st): State<AppState>,
+    State(devices): State<Devices>,
+    State(db): State<Db>,
     _admin: Allowed<AdminRole>,
     AppJson(body): AppJson<DeviceRequest>,
 ) -> Result<(StatusCode, Json<NewDevice>), ApiError> {
-    let made = st.devices.create(&st.db, body.role, body.trolley).await?;
+    let made = devices.create(&db, body.role, body.trolley).await?;
     Ok((StatusCode::CREATED, Json(made)))
 }
 
 async fn revoke_device(
-    State(st): State<AppState>,
+    State(devices): State<Devices>,
+    State(db): State<Db>,
     _admin: Allowed<AdminRole>,
     AppPath(id): AppPath<i64>,
 ) -> Result<StatusCode, ApiError> {
-    st.devices.revoke(&st.db, id).await?;
+    devices.revoke(&db, id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
 async fn rotate_device(
-    State(st): State<AppState>,
+    State(devices): State<Devices>,
+    State(db): State<Db>,
     _admin: Allowed<AdminRole>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<NewDevice>, ApiError> {
-    Ok(Json(st.devices.rotate(&st.db, id).await?))
+    Ok(Json(devices.rotate(&db, id).await?))
 }

@@ -9,8 +9,9 @@ use axum::routing::get;
 use serde_json::{Value, json};
 
 use crate::db::{Backend, Db};
-use crate::error::ApiError;
+use crate::http::error::ApiError;
 use crate::state::AppState;
+use crate::telemetry::Metrics;
 
 /// `/api/v1/health`, `/api/v1/ready`, `/metrics`.
 pub fn router() -> Router<AppState> {
@@ -36,10 +37,10 @@ async fn ready(State(db): State<Db>) -> Result<Json<Value>, ApiError> {
     Ok(Json(json!({"status": "ready", "database": database})))
 }
 
-async fn metrics(State(st): State<AppState>) -> impl IntoResponse {
+async fn metrics(State(metrics): State<Metrics>, State(db): State<Db>) -> impl IntoResponse {
     (
         [(CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
-        st.metrics.render(st.db.pool_stats()),
+        metrics.render(db.pool_stats()),
     )
 }
 

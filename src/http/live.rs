@@ -14,14 +14,15 @@ use serde::{Deserialize, Serialize};
 
 use super::auth::{Allowed, Roles, TrolleyAccess, TrolleyReaders};
 use super::extract::{AppJson, AppPath};
-use crate::domain::till_queue::{Reassignment, TillId};
-use crate::error::ApiError;
+use crate::db::Db;
+use crate::domain::till_queue::{QueueConfig, Reassignment, TillId};
 use crate::geometry::Real;
+use crate::http::error::ApiError;
 use crate::runtime::bills::BillAnswer;
 use crate::runtime::devices::Role;
 use crate::runtime::fleet::{FleetSnapshot, PersonReport, Pose, TillView, TrolleyView};
-use crate::runtime::live::fleet_error;
-use crate::runtime::shop::{self, PaymentAnswer, PaymentRequest};
+use crate::runtime::live::Live;
+use crate::runtime::shop::{PaymentAnswer, PaymentRequest, Shop};
 use crate::state::AppState;
 
 /// `/api/v1/trolleys` (GET), `/api/v1/trolleys/{n}`, `/api/v1/tills…`, `/api/v1/obstacles`,
@@ -105,8 +106,7 @@ struct TillState {
 
 /// The queue with each trolley's wait: the cashier's work on the trolley being served and on
 /// every trolley ahead (`TILLWAY_MS_PER_LINE`, `TILLWAY_MS_PER_PAYMENT`).
-fn till_state(st: &AppState, snap: &FleetSnapshot, t: &TillView) -> TillState {
-    let q = st.config.fleet.queue;
+fn till_state(q: QueueConfig, snap: &FleetSnapshot, t: &TillView) -> TillState {
     let lines = |n: u32| {
         snap.trolleys
             .iter()
@@ -134,47 +134,47 @@ fn till_state(st: &AppState, snap: &FleetSnapshot, t: &TillView) -> TillState {
     }
 }
 
-async fn snapshot(st: &AppState) -> Result<FleetSnapshot, ApiError> {
-    st.live.fleet()?.snapshot().await.map_err(fleet_error)
+async fn snapshot(live: &Live) -> Result<FleetSnapshot, ApiError> {
+    Ok(live.fleet()?.snapshot().await?)
 }
 
 async fn list_trolleys(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     _staff: Allowed<Staff>,
 ) -> Result<Json<Vec<TrolleyState>>, ApiError> {
-    let snap = snapshot(&st).await?;
+    let snap = snapshot(&live).await?;
     Ok(Json(snap.trolleys.iter().map(TrolleyState::from).collect()))
 }
 
 async fn one_trolley(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     access: TrolleyAccess<TrolleyReaders>,
 ) -> Result<Json<TrolleyState>, ApiError> {
     let n = u32::try_from(access.trolley)
         .map_err(|_| ApiError::not_found("trolley", access.trolley))?;
-    let v = st.live.fleet()?.trolley(n).await.map_err(fleet_error)?;
+    let v = live.fleet()?.trolley(n).await?;
     Ok(Json(TrolleyState::from(&v)))
 }
 
 async fn list_tills(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     _staff: Allowed<Staff>,
 ) -> Result<Json<Vec<TillState>>, ApiError> {
-    let snap = snapshot(&st).await?;
+    let fleet = live.fleet()?;
+    let snap = fleet.snapshot().await?;
+    let q = fleet.config().queue;
     Ok(Json(
-        snap.tills
-            .iter()
-            .map(|t| till_state(&st, &snap, t))
-            .collect(),
+        snap.tills.iter().map(|t| till_state(q, &snap, t)).collect(),
     ))
 }
 
-async fn the_till(st: &AppState, id: i64) -> Result<TillState, ApiError> {
-    let snap = snapshot(st).await?;
+async fn the_till(live: &Live, id: i64) -> Result<TillState, ApiError> {
+    let fleet = live.fleet()?;
+    let snap = fleet.snapshot().await?;
     snap.tills
         .iter()
         .find(|t| i64::from(t.id) == id)
-        .map(|t| till_state(st, &snap, t))
+        .map(|t| till_state(fleet.config().queue, &snap, t))
         .ok_or_else(|| ApiError::not_found("till", id))
 }
 
@@ -183,11 +183,11 @@ fn till_id(id: i64) -> Result<TillId, ApiError> {
 }
 
 async fn one_till(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     _staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<TillState>, ApiError> {
-    the_till(&st, id).await.map(Json)
+    the_till(&live, id).await.map(Json)
 }
 
 #[derive(Debug, Serialize)]
@@ -197,12 +197,12 @@ struct Called {
 }
 
 async fn call(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     _staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<Called>, ApiError> {
     let t = till_id(id)?;
-    let trolley = st.live.fleet()?.call(t).await.map_err(fleet_error)?;
+    let trolley = live.fleet()?.call(t).await?;
     Ok(Json(Called { till: t, trolley }))
 }
 
@@ -230,13 +230,13 @@ fn moved(r: Vec<Reassignment>) -> Vec<Moved> {
 }
 
 async fn open(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     _staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<TillChange>, ApiError> {
     let t = till_id(id)?;
-    let r = st.live.fleet()?.open_till(t).await.map_err(fleet_error)?;
-    let till = the_till(&st, id).await?;
+    let r = live.fleet()?.open_till(t).await?;
+    let till = the_till(&live, id).await?;
     Ok(Json(TillChange {
         till,
         moved: moved(r),
@@ -244,13 +244,13 @@ async fn open(
 }
 
 async fn close(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     _staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<TillChange>, ApiError> {
     let t = till_id(id)?;
-    let r = st.live.fleet()?.close_till(t).await.map_err(fleet_error)?;
-    let till = the_till(&st, id).await?;
+    let r = live.fleet()?.close_till(t).await?;
+    let till = the_till(&live, id).await?;
     Ok(Json(TillChange {
         till,
         moved: moved(r),
@@ -258,22 +258,24 @@ async fn close(
 }
 
 async fn pay(
-    State(st): State<AppState>,
-    _staff: Allowed<Staff>,
+    State(shop): State<Shop>,
+    State(sessions): State<crate::runtime::sessions::Sessions>,
+    staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
     AppJson(body): AppJson<PaymentRequest>,
 ) -> Result<(StatusCode, Json<PaymentAnswer>), ApiError> {
     let t = till_id(id)?;
-    let (answer, _new) = shop::pay(&st, t, body).await?;
+    let actor = super::actor::actor_of(&staff.0, &sessions);
+    let (answer, _new) = shop.pay(t, body, actor).await?;
     Ok((StatusCode::CREATED, Json(answer)))
 }
 
 async fn bill(
-    State(st): State<AppState>,
+    State(db): State<Db>,
     _staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<BillAnswer>, ApiError> {
-    crate::runtime::bills::stored(&st.db, id).await.map(Json)
+    Ok(Json(crate::runtime::bills::stored(&db, id).await?))
 }
 
 /// Most items in one obstacle report.
@@ -340,7 +342,7 @@ struct Accepted {
 /// People and things on the floor; each report replaces what the same device and `source`
 /// reported before.
 async fn obstacles(
-    State(st): State<AppState>,
+    State(live): State<Live>,
     who: Allowed<Sensors>,
     AppJson(body): AppJson<ObstacleReport>,
 ) -> Result<(StatusCode, Json<Accepted>), ApiError> {
@@ -364,7 +366,7 @@ async fn obstacles(
         .enumerate()
         .map(|(i, o)| person(o, i))
         .collect::<Result<Vec<_>, _>>()?;
-    let fleet = st.live.fleet()?;
+    let fleet = live.fleet()?;
     let mut h = std::collections::hash_map::DefaultHasher::new();
     (who.0.device_id, body.source.as_deref()).hash(&mut h);
     // Sensor sources live in their own range (shoppers use 1 << 40 | i).

@@ -1,5 +1,6 @@
-//! The store map: `GET /api/v1/map` (any device), `PUT /api/v1/map` (admin: validated, stored
-//! as a new version), `GET /api/v1/map.svg` (the floor drawn, for the dashboard).
+//! The store map: `GET /api/v1/map` (any device; with the trolley profile in effect),
+//! `PUT /api/v1/map` (admin: validated, checked against the fleet's settings, stored as a new
+//! version), `GET /api/v1/map.svg` (the floor drawn, for the dashboard).
 
 use axum::Json;
 use axum::Router;
@@ -12,9 +13,10 @@ use serde::Serialize;
 use super::auth::{AdminRole, Allowed, Auth};
 use super::extract::AppJson;
 use super::simulations::SVG;
-use crate::error::ApiError;
-use crate::geometry::store_map::StoreMap;
-use crate::runtime::map::{CurrentMap, MapUpdateError};
+use crate::db::Db;
+use crate::geometry::store_map::{StoreMap, TrolleyProfile};
+use crate::http::error::ApiError;
+use crate::runtime::map::{CurrentMap, MapUpdateError, StoreMapHandle};
 use crate::state::AppState;
 
 /// `/api/v1/map`, `/api/v1/map.svg`.
@@ -30,6 +32,8 @@ struct MapBody<'a> {
     version: i64,
     created_ms: i64,
     map: &'a StoreMap,
+    /// The profile the fleet plans with: `map.trolley` with the settings' overrides.
+    trolley_in_effect: &'a TrolleyProfile,
 }
 
 fn body(c: &CurrentMap) -> Response {
@@ -37,35 +41,37 @@ fn body(c: &CurrentMap) -> Response {
         version: c.stored.version,
         created_ms: c.stored.created_ms,
         map: &c.stored.map,
+        trolley_in_effect: &c.profile,
     })
     .into_response()
 }
 
-fn current(st: &AppState) -> Result<std::sync::Arc<CurrentMap>, ApiError> {
-    st.map
-        .current()
+fn current(map: &StoreMapHandle) -> Result<std::sync::Arc<CurrentMap>, ApiError> {
+    map.current()
         .ok_or_else(|| ApiError::not_found("store map", "current"))
 }
 
-async fn read(State(st): State<AppState>, _auth: Auth) -> Result<Response, ApiError> {
-    let c = current(&st)?;
+async fn read(State(map): State<StoreMapHandle>, _auth: Auth) -> Result<Response, ApiError> {
+    let c = current(&map)?;
     Ok(body(&c))
 }
 
 async fn replace(
-    State(st): State<AppState>,
+    State(handle): State<StoreMapHandle>,
+    State(db): State<Db>,
     _admin: Allowed<AdminRole>,
     AppJson(map): AppJson<StoreMap>,
 ) -> Result<Response, ApiError> {
-    match st.map.replace(&st.db, map).await {
+    match handle.replace(&db, map).await {
         Ok(c) => Ok(body(&c)),
         Err(MapUpdateError::Invalid(e)) => Err(ApiError::Invalid(e.to_string())),
         Err(MapUpdateError::Db(e)) => Err(e.into()),
+        Err(e @ MapUpdateError::Closed) => Err(ApiError::Unavailable(e.to_string())),
     }
 }
 
-async fn figure(State(st): State<AppState>, _auth: Auth) -> Result<Response, ApiError> {
-    let c = current(&st)?;
+async fn figure(State(map): State<StoreMapHandle>, _auth: Auth) -> Result<Response, ApiError> {
+    let c = current(&map)?;
     let m = &c.stored.map;
     let shapes: Vec<_> = m.fixtures.iter().map(|f| f.shape.clone()).collect();
     let labels: Vec<_> = m

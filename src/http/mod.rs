@@ -4,16 +4,20 @@
 //! no SQL and no arithmetic here. Every error response, including those made by layers and the
 //! fallback (404, 405, 413, timeouts), leaves as `application/problem+json`.
 
+pub mod actor;
 pub mod auth;
 pub mod bills;
 pub mod cashier;
 pub mod codes;
 pub mod devices;
+pub mod error;
+mod error_map;
 pub mod extract;
 pub mod health;
 pub mod live;
 pub mod map;
 pub mod products;
+pub mod receipts;
 pub mod security;
 pub mod serve;
 pub mod sessions;
@@ -35,7 +39,7 @@ use tower_http::request_id::{
 use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 
-use crate::error::{PROBLEM_JSON, problem};
+use self::error::{PROBLEM_JSON, problem};
 use crate::state::AppState;
 use crate::telemetry::Metrics;
 
@@ -70,6 +74,8 @@ pub fn router(state: AppState) -> Router {
         .merge(cashier::router())
         // The living store (engineer "live").
         .merge(live::router())
+        // Receipts (engineer "receipts").
+        .merge(receipts::router())
         .fallback_service(cashier::static_files())
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(
@@ -113,7 +119,7 @@ pub fn router(state: AppState) -> Router {
                     .and_then(|v| v.to_str().ok())
                     .unwrap_or("");
                 // DEBUG, not INFO: an enabled span costs ~7 µs of formatting per request, a
-                // third of a code lookup (measured with wrk, see README). Errors are logged
+                // third of a code lookup (measured with wrk, see docs/performance.md). Errors are logged
                 // where they happen, with what they need.
                 tracing::debug_span!("http", http.method = %req.method(), http.route = route, request.id = id)
             }),

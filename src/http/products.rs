@@ -12,12 +12,15 @@ use serde_json::{Value, json};
 
 use super::auth::{AdminRole, Allowed, Auth};
 use super::extract::{AppJson, AppPath, AppQuery};
-use crate::db;
+use std::sync::Arc;
+
+use crate::config::Config;
+use crate::db::{self, Db};
 use crate::domain::gtin::Gtin;
 use crate::domain::import::parse_products;
 use crate::domain::product::{Product, ProductDraft};
-use crate::error::ApiError;
-use crate::runtime::catalogue::code_error;
+use crate::http::error::ApiError;
+use crate::runtime::catalogue::Catalogue;
 use crate::state::AppState;
 
 /// Default page size of the product search.
@@ -37,23 +40,24 @@ pub fn router() -> Router<AppState> {
 }
 
 fn parse_gtin(s: &str) -> Result<Gtin, ApiError> {
-    Gtin::parse(s).map_err(code_error)
+    Ok(Gtin::parse(s)?)
 }
 
 async fn read(
-    State(st): State<AppState>,
+    State(catalogue): State<Catalogue>,
     _auth: Auth,
     AppPath(gtin): AppPath<String>,
 ) -> Result<Json<Product>, ApiError> {
     let gtin = parse_gtin(&gtin)?;
-    st.catalogue
+    catalogue
         .get(&gtin)
         .map(|p| Json((*p).clone()))
         .ok_or_else(|| ApiError::not_found("product", gtin))
 }
 
 async fn replace(
-    State(st): State<AppState>,
+    State(catalogue): State<Catalogue>,
+    State(db): State<Db>,
     _admin: Allowed<AdminRole>,
     AppPath(gtin): AppPath<String>,
     AppJson(draft): AppJson<ProductDraft>,
@@ -68,7 +72,7 @@ async fn replace(
             product.gtin
         )));
     }
-    let created = st.catalogue.put(&st.db, product.clone()).await?;
+    let created = catalogue.put(&db, product.clone()).await?;
     let status = if created {
         StatusCode::CREATED
     } else {
@@ -78,12 +82,13 @@ async fn replace(
 }
 
 async fn remove(
-    State(st): State<AppState>,
+    State(catalogue): State<Catalogue>,
+    State(db): State<Db>,
     _admin: Allowed<AdminRole>,
     AppPath(gtin): AppPath<String>,
 ) -> Result<StatusCode, ApiError> {
     let gtin = parse_gtin(&gtin)?;
-    st.catalogue.delete(&st.db, &gtin).await?;
+    catalogue.delete(&db, &gtin).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -102,7 +107,7 @@ struct Page {
 }
 
 async fn search(
-    State(st): State<AppState>,
+    State(db): State<Db>,
     _auth: Auth,
     AppQuery(query): AppQuery<SearchQuery>,
 ) -> Result<Json<Page>, ApiError> {
@@ -125,7 +130,7 @@ async fn search(
         }
         None => None,
     };
-    let items = db::products::search(&st.db, query.q.trim(), cursor.as_ref(), limit + 1).await?;
+    let items = db::products::search(&db, query.q.trim(), cursor.as_ref(), limit + 1).await?;
     let mut items = items;
     let next_cursor = if items.len() as i64 > limit {
         items.truncate(limit as usize);
@@ -137,7 +142,9 @@ async fn search(
 }
 
 async fn import(
-    State(st): State<AppState>,
+    State(catalogue): State<Catalogue>,
+    State(db): State<Db>,
+    State(config): State<Arc<Config>>,
     _admin: Allowed<AdminRole>,
     headers: HeaderMap,
     body: Body,
@@ -152,18 +159,18 @@ async fn import(
             detail: "expected Content-Type: text/csv".into(),
         });
     }
-    let bytes = to_bytes(body, st.config.import_limit_bytes)
+    let bytes = to_bytes(body, config.import_limit_bytes)
         .await
         .map_err(|_| ApiError::Rejected {
             status: StatusCode::PAYLOAD_TOO_LARGE,
             detail: format!(
                 "the file is larger than {} bytes",
-                st.config.import_limit_bytes
+                config.import_limit_bytes
             ),
         })?;
     let text = std::str::from_utf8(&bytes)
         .map_err(|_| ApiError::BadRequest("the file is not UTF-8".into()))?;
     let products = parse_products(text).map_err(ApiError::ImportRejected)?;
-    let n = st.catalogue.put_all(&st.db, products).await?;
+    let n = catalogue.put_all(&db, products).await?;
     Ok(Json(json!({ "imported": n })))
 }

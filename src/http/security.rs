@@ -14,7 +14,7 @@ use tower_http::cors::{AllowOrigin, CorsLayer};
 
 use super::auth::uses_session_cookie;
 use crate::config::{Config, TrustConfig};
-use crate::error::ApiError;
+use crate::http::error::ApiError;
 
 /// The dashboard's Content-Security-Policy: no inline script, nothing from elsewhere, no
 /// framing.

@@ -2,6 +2,7 @@
 //! admin's `PUT`/`DELETE /api/v1/cashiers/{username}`.
 
 use std::net::{IpAddr, SocketAddr};
+use std::sync::Arc;
 
 use axum::Json;
 use axum::Router;
@@ -16,7 +17,10 @@ use serde_json::json;
 
 use super::auth::{AdminRole, Allowed, Auth, SESSION_COOKIE};
 use super::extract::{AppJson, AppPath};
-use crate::error::ApiError;
+use crate::config::Config;
+use crate::db::Db;
+use crate::http::error::ApiError;
+use crate::runtime::sessions::Sessions;
 use crate::state::AppState;
 
 /// The login and cashier-account routes.
@@ -42,9 +46,8 @@ struct Login {
 
 /// `Secure` only when the public URL is https (a plain-http LAN deployment would otherwise
 /// never send the cookie back).
-fn cookie(st: &AppState, value: &str, max_age_s: u64) -> Result<HeaderValue, ApiError> {
-    let secure = st
-        .config
+fn cookie(config: &Config, value: &str, max_age_s: u64) -> Result<HeaderValue, ApiError> {
+    let secure = config
         .public_url
         .as_deref()
         .is_some_and(|u| u.starts_with("https://"));
@@ -74,15 +77,16 @@ impl<S: Send + Sync> FromRequestParts<S> for ClientAddr {
 }
 
 async fn login(
-    State(st): State<AppState>,
+    State(sessions): State<Sessions>,
+    State(db): State<Db>,
+    State(config): State<Arc<Config>>,
     ClientAddr(from): ClientAddr,
     AppJson(body): AppJson<Login>,
 ) -> Result<Response, ApiError> {
-    let made = st
-        .sessions
-        .login(&st.db, &body.username, &body.password, from)
+    let made = sessions
+        .login(&db, &body.username, &body.password, from)
         .await?;
-    let set = cookie(&st, &made.token, st.sessions.ttl().as_secs())?;
+    let set = cookie(&config, &made.token, sessions.ttl().as_secs())?;
     let mut res = (StatusCode::CREATED, Json(made)).into_response();
     res.headers_mut().insert(SET_COOKIE, set);
     Ok(res)
@@ -93,9 +97,8 @@ fn session_of(auth: &Auth) -> Result<i64, ApiError> {
     auth.0.session.ok_or(ApiError::Unauthorized)
 }
 
-async fn current(State(st): State<AppState>, auth: Auth) -> Result<Response, ApiError> {
-    let s = st
-        .sessions
+async fn current(State(sessions): State<Sessions>, auth: Auth) -> Result<Response, ApiError> {
+    let s = sessions
         .get(session_of(&auth)?)
         .ok_or(ApiError::Unauthorized)?;
     Ok(Json(json!({
@@ -106,10 +109,16 @@ async fn current(State(st): State<AppState>, auth: Auth) -> Result<Response, Api
     .into_response())
 }
 
-async fn logout(State(st): State<AppState>, auth: Auth) -> Result<Response, ApiError> {
-    st.sessions.logout(&st.db, session_of(&auth)?).await?;
+async fn logout(
+    State(sessions): State<Sessions>,
+    State(db): State<Db>,
+    State(config): State<Arc<Config>>,
+    auth: Auth,
+) -> Result<Response, ApiError> {
+    sessions.logout(&db, session_of(&auth)?).await?;
     let mut res = StatusCode::NO_CONTENT.into_response();
-    res.headers_mut().insert(SET_COOKIE, cookie(&st, "", 0)?);
+    res.headers_mut()
+        .insert(SET_COOKIE, cookie(&config, "", 0)?);
     Ok(res)
 }
 
@@ -120,14 +129,14 @@ struct SetPassword {
 }
 
 async fn set_cashier(
-    State(st): State<AppState>,
+    State(sessions): State<Sessions>,
+    State(db): State<Db>,
     _admin: Allowed<AdminRole>,
     AppPath(username): AppPath<String>,
     AppJson(body): AppJson<SetPassword>,
 ) -> Result<Response, ApiError> {
-    let created = st
-        .sessions
-        .set_password(&st.db, &username, &body.password)
+    let created = sessions
+        .set_password(&db, &username, &body.password)
         .await?;
     let status = if created {
         StatusCode::CREATED
@@ -142,10 +151,11 @@ async fn set_cashier(
 }
 
 async fn delete_cashier(
-    State(st): State<AppState>,
+    State(sessions): State<Sessions>,
+    State(db): State<Db>,
     _admin: Allowed<AdminRole>,
     AppPath(username): AppPath<String>,
 ) -> Result<StatusCode, ApiError> {
-    st.sessions.delete_account(&st.db, &username).await?;
+    sessions.delete_account(&db, &username).await?;
     Ok(StatusCode::NO_CONTENT)
 }

@@ -15,9 +15,9 @@ use serde::Deserialize;
 
 use super::auth::{Allowed, Planners};
 use super::extract::AppQuery;
-use crate::error::ApiError;
+use crate::http::error::ApiError;
 use crate::planner::FieldKind;
-use crate::runtime::simulations::{SimError, SimOutput};
+use crate::runtime::simulations::{SimError, SimOutput, Simulations};
 use crate::state::AppState;
 
 /// The media type of the figure.
@@ -52,14 +52,14 @@ pub fn wants_svg(headers: &HeaderMap) -> bool {
 }
 
 async fn simulate(
-    State(st): State<AppState>,
+    State(simulations): State<Simulations>,
     _staff: Allowed<Planners>,
     AppQuery(query): AppQuery<SimQuery>,
     headers: HeaderMap,
     body: Bytes,
 ) -> Result<Response, ApiError> {
     let figure = wants_svg(&headers);
-    match st.simulations.run(body, query.planner, figure).await {
+    match simulations.run(body, query.planner, figure).await {
         Ok(SimOutput::Result(r)) => Ok(Json(r).into_response()),
         Ok(SimOutput::Svg(svg)) => Ok(([(CONTENT_TYPE, SVG)], svg).into_response()),
         Err(SimError::Plan(e)) => Err(ApiError::Invalid(e.to_string())),

@@ -1,5 +1,5 @@
 //! Every planner parameter, in one struct, with units in the names and the defaults chosen by
-//! the experiments recorded in the README (planner section).
+//! the experiments recorded in docs/planner.md.
 //!
 //! Forces are per unit mass, in the field's own unit `[F]` (think m/s²): only their direction and
 //! their ratio matter, because the trolley moves a fixed step along the force.
@@ -55,6 +55,9 @@ pub struct PlannerConfig {
     pub near_person_m: Real,
     /// The speed limit near people [m/s].
     pub near_person_speed_mps: Real,
+    /// A physical trolley takes a corner of its route no faster than keeps it within this of
+    /// the corner's two legs (`MotionProfile::corner_speed_mps`) [m].
+    pub corner_deviation_m: Real,
     /// The safety layer tries headings this many degrees apart when the field's is unsafe [°].
     pub heading_step_deg: Real,
     /// Whether the improved planner follows the route guide's waypoints (`false`: the report's
@@ -88,6 +91,28 @@ pub struct PlannerConfig {
     pub max_steps: usize,
 }
 
+impl PlannerConfig {
+    /// This configuration for a trolley that keeps `margin_m` from shelves and walls: the
+    /// safety layer's static margin at least that, and the route guide's segments and corner
+    /// nodes that much farther out (a route along which the trolley could not keep its margin
+    /// would have it brake at every corner).
+    pub fn keeping(&self, margin_m: Real) -> Self {
+        let visibility = self.visibility_margin_m.max(margin_m + ROUTE_EXTRA_M);
+        Self {
+            static_margin_m: self.static_margin_m.max(margin_m),
+            visibility_margin_m: visibility,
+            node_margin_m: self
+                .node_margin_m
+                .max(visibility + (self.node_margin_m - self.visibility_margin_m)),
+            ..self.clone()
+        }
+    }
+}
+
+/// A route keeps this much more than the trolley's margin, so that following it with a little
+/// slack of the field never breaks the margin [m].
+const ROUTE_EXTRA_M: Real = 0.02;
+
 impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
@@ -110,6 +135,7 @@ impl Default for PlannerConfig {
             moving_horizon_s: 1.0,
             near_person_m: 0.5,
             near_person_speed_mps: 0.9,
+            corner_deviation_m: 0.15,
             heading_step_deg: 15.0,
             use_route_guide: true,
             node_margin_m: 0.12,

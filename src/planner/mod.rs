@@ -6,6 +6,8 @@
 //! * [`world`]: the static floor prepared once ([`StaticWorld`]) and one tick's moving obstacles.
 //! * [`route`]: the route guide (visibility graph over the map inflated by the trolley's radius).
 //! * [`field`]: the improved field and the classical baseline.
+//! * [`give_way`]: refuges from people walking down the trolley's way.
+//! * [`motion`]: the trolley's body ([`MotionProfile`]): limits, margins, stopping distances.
 //! * [`step`]: [`Planner`], one step per tick: waypoints, RHG escape, safety layer.
 //! * [`run`]: whole scenarios ([`plan`]) and a field probe for drawing.
 //!
@@ -15,6 +17,8 @@
 pub mod config;
 pub mod error;
 pub mod field;
+pub mod give_way;
+pub mod motion;
 pub mod route;
 pub mod run;
 pub mod scenario;
@@ -24,6 +28,7 @@ pub mod world;
 pub use config::PlannerConfig;
 pub use error::PlanError;
 pub use field::FieldKind;
+pub use motion::MotionProfile;
 pub use run::{FieldProbe, PreparedScenario, plan, plan_json};
 pub use step::{Planner, Step, WaitReason};
 pub use world::{MovingObstacle, StaticWorld, WorldView};

@@ -12,9 +12,25 @@ use std::collections::BinaryHeap;
 use nalgebra::{Point2, Vector2};
 
 use super::config::PlannerConfig;
-use super::world::StaticWorld;
 use crate::geometry::Real;
 use crate::geometry::shape::Obstacle;
+
+/// What the route guide asks of a static floor. [`super::StaticWorld`] is the one floor there
+/// is; the trait lets the route guide sit below it (the world holds its route graph, so the
+/// graph cannot name the world's type without a cycle).
+pub trait Floor {
+    /// The trolley radius the floor was prepared for [m].
+    fn radius_m(&self) -> Real;
+    /// The static obstacles.
+    fn obstacles(&self) -> &[Obstacle];
+    /// Exact clearance of the trolley's disc at `p` from obstacles and walls [m].
+    fn clearance_exact(&self, p: Point2<Real>) -> Real;
+    /// Clearance at `p`, exact up to the floor's index reach, a lower bound beyond it [m].
+    fn clearance_near(&self, p: Point2<Real>) -> Real;
+    /// Whether every point of `ab` is at least `need_m` (a centre distance) from every
+    /// obstacle and wall [m].
+    fn segment_clear(&self, a: Point2<Real>, b: Point2<Real>, need_m: Real) -> bool;
+}
 
 /// The visibility graph of a static map.
 #[derive(Debug, Clone, Default)]
@@ -88,7 +104,7 @@ fn corner_nodes(o: &Obstacle, off_m: Real, circle_nodes: usize, out: &mut Vec<Po
 
 impl RouteGraph {
     /// Builds the graph of `world` (its obstacles, walls and trolley radius).
-    pub fn build(world: &StaticWorld, cfg: &PlannerConfig) -> Self {
+    pub fn build(world: &impl Floor, cfg: &PlannerConfig) -> Self {
         let r = world.radius_m();
         let need = r + cfg.visibility_margin_m;
         let mut cand = Vec::new();
@@ -128,14 +144,14 @@ impl RouteGraph {
 
     /// Centre distance needed on a segment that starts (or ends) at `p`: the graph's, unless the
     /// trolley is already closer than that, in which case a little under where it is.
-    pub fn need_from(&self, world: &StaticWorld, p: Point2<Real>) -> Real {
+    pub fn need_from(&self, world: &impl Floor, p: Point2<Real>) -> Real {
         // `clearance_near` is exact below the index reach, which is beyond `need_m`.
         let here = world.clearance_near(p) + world.radius_m();
         self.need_m.min(here - 1e-3).max(world.radius_m())
     }
 
     /// Whether the straight segment `a → b` is free for the trolley.
-    pub fn visible(&self, world: &StaticWorld, a: Point2<Real>, b: Point2<Real>) -> bool {
+    pub fn visible(&self, world: &impl Floor, a: Point2<Real>, b: Point2<Real>) -> bool {
         let need = self.need_from(world, a).min(self.need_from(world, b));
         world.segment_clear(a, b, need)
     }
@@ -144,7 +160,7 @@ impl RouteGraph {
     /// `None` when there is none on the static map.
     pub fn route(
         &self,
-        world: &StaticWorld,
+        world: &impl Floor,
         from: Point2<Real>,
         to: Point2<Real>,
     ) -> Option<Vec<Point2<Real>>> {
@@ -222,6 +238,7 @@ pub fn route_length(from: Point2<Real>, route: &[Point2<Real>]) -> Real {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::planner::StaticWorld;
 
     fn u_trap() -> StaticWorld {
         let obstacles = vec![

@@ -9,8 +9,9 @@ use nalgebra::{Point2, Vector2};
 use super::config::PlannerConfig;
 use super::error::PlanError;
 use super::field::{FieldKind, evaluate};
+use super::motion::AT_REST_MPS;
 use super::scenario::{HoldZone, MovingShape, ObstacleKind, PlanResult, Scenario};
-use super::step::Planner;
+use super::step::{Planner, reached};
 use super::world::{MovingObstacle, StaticWorld, WorldView};
 use crate::geometry::Real;
 use crate::geometry::shape::Obstacle;
@@ -77,12 +78,25 @@ pub fn hold_zone_occupied(moving: &[MovingObstacle], zone: &HoldZone, predicted:
 }
 
 impl PreparedScenario {
-    /// Validates `sc` and prepares its world.
+    /// Validates `sc` and prepares its world (with the route guide kept clear of the margin
+    /// the scenario asks for).
     pub fn new(sc: &Scenario, cfg: &PlannerConfig) -> Result<Self, PlanError> {
         positive("dt", sc.dt)?;
         positive("max_time_s", sc.max_time_s)?;
         positive("trolley.radius", sc.trolley.radius)?;
         positive("trolley.max_speed", sc.trolley.max_speed)?;
+        if let Some(a) = sc.trolley.max_accel {
+            positive("trolley.max_accel", a)?;
+        }
+        if let Some(c) = sc.trolley.clearance
+            && !(c.is_finite() && c >= 0.0)
+        {
+            return Err(invalid(
+                "trolley.clearance",
+                format!("{c} is not a number ≥ 0"),
+            ));
+        }
+        let cfg = &cfg.keeping(sc.trolley.clearance.unwrap_or(0.0));
         let steps = f64::from(sc.max_time_s) / f64::from(sc.dt);
         if steps > cfg.max_steps as f64 {
             return Err(PlanError::TooManySteps {
@@ -234,7 +248,8 @@ pub fn plan(sc: &Scenario, cfg: &PlannerConfig, kind: FieldKind) -> Result<PlanR
 
     let dt = sc.dt;
     let n_steps = (f64::from(sc.max_time_s) / f64::from(dt) + 1e-6).floor() as usize;
-    let mut planner = Planner::new(cfg.clone(), kind, start, sc.trolley.max_speed);
+    let profile = sc.trolley.profile();
+    let mut planner = Planner::new(cfg.clone(), kind, start, profile);
     let mut path = vec![[0.0, start.x, start.y]];
     let goal_at = |i: usize| Point2::new(sc.goals[i].at[0], sc.goals[i].at[1]);
     let within = |p: Point2<Real>, i: usize| reached(p, goal_at(i), sc.goals[i].tolerance);
@@ -248,12 +263,15 @@ pub fn plan(sc: &Scenario, cfg: &PlannerConfig, kind: FieldKind) -> Result<PlanR
         // Leg 0 from the start: the route is already known.
         Some(route) if leg == 0 && kind == FieldKind::Improved && cfg.use_route_guide => {
             planner.follow(goal_at(0), sc.goals[0].tolerance, route);
+            pass_through_unless_stop(&mut planner, sc, 0);
         }
         _ if leg < sc.goals.len() => set_leg(&mut planner, &prep.world, sc, leg)?,
         _ => {}
     }
     for k in 1..=n_steps {
-        if time_s.is_some() {
+        // Done once the last goal is reached and, for a physical trolley, it stands there.
+        let at_rest = !profile.is_physical() || planner.velocity().norm() <= AT_REST_MPS;
+        if time_s.is_some() && at_rest {
             break;
         }
         let (t0, t1) = ((k - 1) as Real * dt, k as Real * dt);
@@ -262,9 +280,10 @@ pub fn plan(sc: &Scenario, cfg: &PlannerConfig, kind: FieldKind) -> Result<PlanR
             statics: &prep.world,
             moving: prep.moving(),
         };
-        let hold = sc.goals[leg]
-            .hold_while_occupied
-            .as_ref()
+        let hold = sc
+            .goals
+            .get(leg)
+            .and_then(|g| g.hold_while_occupied.as_ref())
             .filter(|_| !leg_started && leg > 0);
         let holding = hold.is_some_and(|z| {
             hold_zone_occupied(view.moving, z, false) || hold_zone_occupied(view.moving, z, true)
@@ -328,12 +347,6 @@ pub fn plan(sc: &Scenario, cfg: &PlannerConfig, kind: FieldKind) -> Result<PlanR
     })
 }
 
-/// Whether `p` is within `tolerance_m` of `goal`, computed in f64 like an outside checker.
-pub fn reached(p: Point2<Real>, goal: Point2<Real>, tolerance_m: Real) -> bool {
-    let (dx, dy) = (f64::from(p.x - goal.x), f64::from(p.y - goal.y));
-    (dx * dx + dy * dy).sqrt() <= f64::from(tolerance_m)
-}
-
 fn set_leg(
     planner: &mut Planner,
     world: &StaticWorld,
@@ -350,7 +363,21 @@ fn set_leg(
                 from,
             },
             e => e,
-        })
+        })?;
+    pass_through_unless_stop(planner, sc, leg);
+    Ok(())
+}
+
+/// A goal is a stop (the trolley comes to rest on it) when it is the last, or when the leg
+/// after it may have to wait (a hold); otherwise the trolley passes through it.
+fn pass_through_unless_stop(planner: &mut Planner, sc: &Scenario, leg: usize) {
+    if sc
+        .goals
+        .get(leg + 1)
+        .is_some_and(|next| next.hold_while_occupied.is_none())
+    {
+        planner.pass_through();
+    }
 }
 
 /// The field of a scenario frozen at one time, for drawing: potential and force at any point.

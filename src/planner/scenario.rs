@@ -1,14 +1,15 @@
-//! The scenario file format (`shared/scenarios/FORMAT.md`, version 1) and the Result a run reports.
+//! The scenario file format (`tests/scenarios/FORMAT.md`, version 2) and the Result a run reports.
 //!
 //! Plain serde data: parsing and field names only. Validation (simple polygons, a start in free
 //! space, …) lives with the planner, which knows what it needs.
 
 use serde::{Deserialize, Serialize};
 
+use super::motion::MotionProfile;
 use crate::geometry::Real;
 
-/// A point or vector as it appears in the file: `[x, y]`, metres (or m/s for velocities).
-pub type XY = [Real; 2];
+/// The plain shapes of a file belong to geometry; the format uses them as they are.
+pub use crate::geometry::shape::{Shape, XY};
 
 /// One planner scenario: a floor, one trolley, its goals, and what is in its way.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +46,30 @@ pub struct TrolleySpec {
     pub radius: Real,
     /// Speed limit [m/s], > 0: never more than `max_speed * dt` in one step.
     pub max_speed: Real,
+    /// Version 2: the acceleration limit [m/s²], > 0: with `v_k = (p_k − p_{k−1})/dt` and
+    /// `v_0 = 0`, every step keeps `|v_k − v_{k−1}| ≤ max_accel·dt`. Absent: no limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_accel: Option<Real>,
+    /// Version 2: the margin to keep from every obstacle and wall [m], ≥ 0. Absent: 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clearance: Option<Real>,
+}
+
+impl TrolleySpec {
+    /// The body the scenario asks for: the ideal point mass of version 1, or the limits and
+    /// margin of version 2 (one limit for speeding up and braking, no latency, no noise).
+    pub fn profile(&self) -> MotionProfile {
+        let accel = self.max_accel.unwrap_or(Real::INFINITY);
+        let margin = self.clearance.unwrap_or(0.0);
+        MotionProfile {
+            accel_mps2: accel,
+            brake_mps2: accel,
+            static_margin_m: margin,
+            trolley_margin_m: margin,
+            person_margin_m: margin,
+            ..MotionProfile::ideal(self.max_speed)
+        }
+    }
 }
 
 /// A point to reach.
@@ -66,21 +91,6 @@ pub struct HoldZone {
     pub center: XY,
     /// Radius [m].
     pub radius: Real,
-}
-
-/// An obstacle's shape: `{"circle": {"center": [x, y], "radius": r}}` or `{"polygon": [[x, y], …]}`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Shape {
-    /// A disc.
-    Circle {
-        /// Centre [m].
-        center: XY,
-        /// Radius [m].
-        radius: Real,
-    },
-    /// A simple polygon, either orientation, not closed by repeating its first vertex.
-    Polygon(Vec<XY>),
 }
 
 /// What a moving obstacle is.
@@ -143,11 +153,8 @@ mod tests {
 
     #[test]
     fn parses_every_public_scenario() {
-        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenarios");
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            eprintln!("skipping: {dir} not found");
-            return;
-        };
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/scenarios");
+        let entries = std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{dir}: {e}"));
         let mut n = 0;
         for e in entries {
             let path = e.unwrap().path();

@@ -10,7 +10,8 @@ use nalgebra::{Point2, Rotation2, Vector2};
 use super::config::PlannerConfig;
 use super::error::PlanError;
 use super::field::{FieldKind, evaluate};
-use super::run::reached;
+use super::give_way::{Look, find_refuge, refuge_holds, threatened};
+use super::motion::{AT_REST_MPS, MotionProfile};
 use super::scenario::ObstacleKind;
 use super::world::{StaticWorld, WorldView};
 use crate::geometry::Real;
@@ -23,6 +24,22 @@ const MAX_SAFETY_SAMPLES: usize = 100;
 
 /// A waypoint this close counts as reached [m].
 const WAYPOINT_HIT_M: Real = 1e-3;
+
+/// A physical trolley's stop is checked against the moving obstacles in this many pieces of
+/// the braking horizon (exactly, piece by piece, for discs).
+const HORIZON_SAMPLES: usize = 4;
+
+/// A refuge counts as reached this close [m].
+const REFUGE_TOLERANCE_M: Real = 0.1;
+
+/// While giving way, whether the way is clear again is asked every this many steps (a route
+/// guide query each time).
+const GIVE_WAY_RECHECK_STEPS: u32 = 3;
+/// A trolley giving way leaves its refuge only once it is this slow [m/s].
+const LEAVE_REFUGE_MPS: Real = 0.1;
+
+/// At most this many distance queries trace the free distance ahead.
+const TRACE_STEPS: usize = 16;
 
 /// Longest look-back of the stall detector [steps].
 const HISTORY: usize = 64;
@@ -47,6 +64,8 @@ pub enum WaitReason {
     Blocked,
     /// The hold rule: the next leg may not start yet.
     Hold,
+    /// Standing aside for someone walking down the trolley's way (see `give_way`).
+    GivingWay,
 }
 
 /// The current leg: a goal and the route guide's waypoints to it.
@@ -58,6 +77,8 @@ struct Leg {
     /// Remaining route length after each waypoint [m].
     suffix: Vec<Real>,
     idx: usize,
+    /// Whether the trolley comes to rest on the goal (a stop), or passes through it.
+    stop: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,10 +101,15 @@ enum Mode {
 pub struct Planner {
     cfg: PlannerConfig,
     kind: FieldKind,
-    max_speed_mps: Real,
+    profile: MotionProfile,
     pos: Point2<Real>,
     vel: Vector2<Real>,
     leg: Option<Leg>,
+    /// While the trolley gives way to a person: the leg it left for its refuge (the current
+    /// leg leads to the refuge), and steps since.
+    giving_way: Option<(Leg, u32)>,
+    /// A speed limit from outside (a device off its plan is slowed) [m/s].
+    speed_cap: Option<Real>,
     mode: Mode,
     hist: [Real; HISTORY],
     hist_len: usize,
@@ -100,17 +126,17 @@ fn rotate(v: Vector2<Real>, angle: Real) -> Vector2<Real> {
 }
 
 impl Planner {
-    /// A planner for a trolley at `start` with speed limit `max_speed_mps`.
+    /// A planner for a trolley at rest at `start` with the body and margins of `profile`.
     pub fn new(
         cfg: PlannerConfig,
         kind: FieldKind,
         start: Point2<Real>,
-        max_speed_mps: Real,
+        profile: MotionProfile,
     ) -> Self {
         Self {
             cfg,
             kind,
-            max_speed_mps,
+            profile,
             pos: start,
             vel: Vector2::zeros(),
             leg: None,
@@ -121,6 +147,8 @@ impl Planner {
             escapes: 0,
             side: -1.0,
             last_escape: None,
+            giving_way: None,
+            speed_cap: None,
         }
     }
 
@@ -134,11 +162,44 @@ impl Planner {
         self.vel
     }
 
+    /// The body and margins it plans for.
+    pub fn profile(&self) -> &MotionProfile {
+        &self.profile
+    }
+
+    /// Limits the speed from the next step on (`None`: the profile's top speed only) [m/s].
+    pub fn set_speed_cap(&mut self, cap: Option<Real>) {
+        self.speed_cap = cap;
+    }
+
+    /// Plans for another body from the next step on (a new map version's trolleys).
+    pub fn set_profile(&mut self, profile: MotionProfile) {
+        self.profile = profile;
+    }
+
     /// Tells the planner where the trolley really is (from odometry); drops the velocity.
     pub fn set_pose(&mut self, p: Point2<Real>) {
+        self.set_state(p, Vector2::zeros());
+    }
+
+    /// Tells the planner where the trolley really is and how fast it goes: the next step
+    /// starts from this state (and keeps the limits from it).
+    pub fn set_state(&mut self, p: Point2<Real>, v: Vector2<Real>) {
         self.pos = p;
-        self.vel = Vector2::zeros();
+        self.vel = v;
         self.hist_len = 0;
+    }
+
+    /// The current leg's goal is passed through, not stopped at (a scenario's intermediate
+    /// goal with no hold after it).
+    pub fn pass_through(&mut self) {
+        let leg = match self.giving_way.as_mut() {
+            Some((leg, _)) => Some(leg),
+            None => self.leg.as_mut(),
+        };
+        if let Some(leg) = leg {
+            leg.stop = false;
+        }
     }
 
     /// How often the RHG escape was entered.
@@ -161,11 +222,19 @@ impl Planner {
         self.leg.as_ref().map(|l| l.route[l.idx])
     }
 
-    /// Whether the trolley is within the current goal's tolerance.
+    /// Whether the trolley is within the current goal's tolerance (its goal's, not a
+    /// refuge's, while it gives way).
     pub fn arrived(&self) -> bool {
-        self.leg
+        self.giving_way
             .as_ref()
+            .map(|(l, _)| l)
+            .or(self.leg.as_ref())
             .is_some_and(|l| reached(self.pos, l.goal, l.tolerance_m))
+    }
+
+    /// Whether the trolley is giving way to a person (driving to, or standing at, a refuge).
+    pub fn giving_way(&self) -> bool {
+        self.giving_way.is_some()
     }
 
     /// Starts a leg to `goal` (reached within `tolerance_m`); the improved planner asks the route
@@ -198,30 +267,55 @@ impl Planner {
             route.push(goal);
         }
         self.leg = Some(Leg::new(goal, tolerance_m, route));
+        self.giving_way = None;
         self.mode = Mode::Field;
         self.hist_len = 0;
     }
 
-    /// One hold step: stay put unless something is about to run into the trolley.
+    /// One hold step: stay put (coming to rest first) unless something is about to run into
+    /// the trolley.
     pub fn hold(&mut self, view: &WorldView<'_>, dt_s: Real) -> Step {
         self.hist_len = 0;
         let here = self.pos;
-        if self.slack(view, here, here) >= 0.0 {
+        let len = self.profile.max_speed_mps * dt_s * self.cfg.step_fraction;
+        if self.vel.norm() > AT_REST_MPS {
+            return self.evade(view, here, len, dt_s);
+        }
+        if self.slack(view, here, here, Vector2::zeros(), dt_s) >= 0.0 {
             self.vel = Vector2::zeros();
             return Step::Waiting(WaitReason::Hold);
         }
-        let len = self.max_speed_mps * dt_s * self.cfg.step_fraction;
         self.evade(view, here, len, dt_s)
     }
 
     /// One planner step of `dt_s` seconds in the world as it is now.
     pub fn step(&mut self, view: &WorldView<'_>, dt_s: Real) -> Step {
-        let Some(leg) = self.leg.as_ref() else {
-            return Step::Waiting(WaitReason::NoGoal);
-        };
-        if reached(self.pos, leg.goal, leg.tolerance_m) {
+        if self.leg.is_none() {
+            if self.vel.norm() > AT_REST_MPS {
+                // Told to stop while moving: brake, the safest way.
+                let len = self.profile.max_speed_mps * dt_s * self.cfg.step_fraction;
+                return self.evade(view, self.pos, len, dt_s);
+            }
             self.vel = Vector2::zeros();
-            return Step::Arrived;
+            return Step::Waiting(WaitReason::NoGoal);
+        }
+        if self.profile.is_physical()
+            && self.kind == FieldKind::Improved
+            && self.cfg.use_route_guide
+        {
+            self.give_way(view);
+        }
+        let leg = self.leg.as_ref().expect("give_way keeps a leg");
+        // A stop is reached once the trolley is within the tolerance and can stand there:
+        // slow enough to shed its speed in this one step. At a refuge, that is waiting.
+        let can_stand = !leg.stop || self.vel.norm() <= self.profile.brake_mps2 * dt_s * 1.001;
+        if reached(self.pos, leg.goal, leg.tolerance_m) && can_stand {
+            self.vel = Vector2::zeros();
+            return if self.giving_way.is_some() {
+                Step::Waiting(WaitReason::GivingWay)
+            } else {
+                Step::Arrived
+            };
         }
         self.steps += 1;
         if self.kind == FieldKind::Improved && self.cfg.use_route_guide {
@@ -232,7 +326,7 @@ impl Planner {
         let here = self.pos;
         let r = view.statics.radius_m();
 
-        let mut speed = self.max_speed_mps;
+        let mut speed = self.profile.max_speed_mps;
         let near_person = view.moving.iter().any(|m| {
             m.kind == ObstacleKind::Person
                 && m.lower_bound(here, m.now) - r < self.cfg.near_person_m
@@ -240,6 +334,10 @@ impl Planner {
         });
         if near_person {
             speed = speed.min(self.cfg.near_person_speed_mps);
+        }
+        speed = speed.min(self.approach_speed_mps(leg, here, dt_s));
+        if let Some(cap) = self.speed_cap {
+            speed = speed.min(cap.max(0.0));
         }
         // Never step past the waypoint: land on it (then the next one is in sight).
         let to_local = (local - here).norm();
@@ -252,7 +350,7 @@ impl Planner {
         }
 
         let step = match self.mode {
-            Mode::Escape { .. } => self.escape_step(view, here, local, len),
+            Mode::Escape { .. } => self.escape_step(view, here, local, len, dt_s),
             Mode::Field => None,
         };
         let to = match step {
@@ -262,7 +360,7 @@ impl Planner {
                 match f.try_normalize(1e-9) {
                     Some(dir) => {
                         let towards = (local - here).try_normalize(1e-9).unwrap_or(dir);
-                        self.choose(view, here, dir, towards, len)
+                        self.choose(view, here, dir, towards, len, dt_s)
                     }
                     None => None,
                 }
@@ -270,16 +368,122 @@ impl Planner {
         };
         match to {
             Some(p) => {
-                let p = self.off_band(here, p, speed * dt_s);
+                let p = self.off_band(here, p, speed * dt_s, dt_s);
                 self.commit(p, dt_s)
             }
             None => self.evade(view, here, len, dt_s),
         }
     }
 
+    /// Gives way to people walking down the trolley's way (`give_way`): takes a refuge when
+    /// one comes against it, and back on the way to its goal, on a fresh route, once nobody
+    /// does any more.
+    fn give_way(&mut self, view: &WorldView<'_>) {
+        let w = view.statics;
+        let r = w.radius_m();
+        let here = self.pos;
+        let vel = self.vel;
+        let profile = self.profile;
+        let (person, trolley) = (
+            self.moving_margin_m(ObstacleKind::Person),
+            self.moving_margin_m(ObstacleKind::Trolley),
+        );
+        let margin = move |k| match k {
+            ObstacleKind::Person => person,
+            ObstacleKind::Trolley => trolley,
+        };
+        match self.giving_way.take() {
+            None => {
+                let Some(leg) = self.leg.as_ref() else { return };
+                let mut way = Vec::with_capacity(leg.route.len() + 1 - leg.idx);
+                way.push(here);
+                way.extend_from_slice(&leg.route[leg.idx..]);
+                if !threatened(&profile, view.moving, r, margin, &way, vel, Look::Ahead) {
+                    return;
+                }
+                let static_margin = self.static_margin_m();
+                let refuge = find_refuge(
+                    &profile,
+                    w,
+                    view.moving,
+                    margin,
+                    static_margin,
+                    here,
+                    &way,
+                    vel,
+                    leg.goal,
+                );
+                if let Some(refuge) = refuge {
+                    let to_refuge = Leg::new(refuge.at, REFUGE_TOLERANCE_M, refuge.route);
+                    let left = self.leg.replace(to_refuge);
+                    self.giving_way = left.map(|l| (l, 0));
+                    self.mode = Mode::Field;
+                    self.hist_len = 0;
+                }
+            }
+            Some((left, steps)) => {
+                let steps = steps + 1;
+                if !steps.is_multiple_of(GIVE_WAY_RECHECK_STEPS) {
+                    self.giving_way = Some((left, steps));
+                    return;
+                }
+                let fresh = w.route().route(w, here, left.goal);
+                // Only a trolley that has come to rest leaves: one still rushing into its
+                // refuge (or overshooting it) would drift on into the path it gave way from.
+                let settled = vel.norm() <= LEAVE_REFUGE_MPS;
+                let clear = settled
+                    && fresh.as_ref().is_some_and(|route| {
+                        let mut way = Vec::with_capacity(route.len() + 1);
+                        way.push(here);
+                        way.extend_from_slice(route);
+                        !threatened(&profile, view.moving, r, margin, &way, vel, Look::Leaving)
+                    });
+                match fresh {
+                    Some(route) if clear => {
+                        let mut back = Leg::new(left.goal, left.tolerance_m, route);
+                        back.stop = left.stop;
+                        self.leg = Some(back);
+                        self.mode = Mode::Field;
+                        self.hist_len = 0;
+                    }
+                    _ => {
+                        // Still someone coming: stay at (or on the way to) the refuge while it
+                        // stays out of their path; else find another from here.
+                        let at = self.leg.as_ref().map_or(here, |l| l.goal);
+                        if !refuge_holds(view.moving, at, r, margin) {
+                            let static_margin = self.static_margin_m();
+                            let way = [here, left.goal];
+                            if let Some(refuge) = find_refuge(
+                                &profile,
+                                w,
+                                view.moving,
+                                margin,
+                                static_margin,
+                                here,
+                                &way,
+                                vel,
+                                left.goal,
+                            ) {
+                                self.leg =
+                                    Some(Leg::new(refuge.at, REFUGE_TOLERANCE_M, refuge.route));
+                            }
+                        }
+                        self.giving_way = Some((left, steps));
+                    }
+                }
+            }
+        }
+    }
+
     /// Moves a step's end off the goal's tolerance circle by `goal_band_m` (outwards), unless
     /// that would make the step longer than `max_len`.
-    fn off_band(&self, from: Point2<Real>, p: Point2<Real>, max_len: Real) -> Point2<Real> {
+    fn off_band(
+        &self,
+        from: Point2<Real>,
+        p: Point2<Real>,
+        max_len: Real,
+        dt_s: Real,
+    ) -> Point2<Real> {
         let Some(leg) = self.leg.as_ref() else {
             return p;
         };
@@ -290,7 +494,9 @@ impl Planner {
             return p;
         }
         let q = leg.goal + v * ((leg.tolerance_m + 2.0 * band) / d);
-        if (q - from).norm() < max_len * self.cfg.step_fraction {
+        if (q - from).norm() < max_len * self.cfg.step_fraction
+            && self.profile.drivable(self.vel, (q - from) / dt_s, dt_s)
+        {
             q
         } else {
             p
@@ -303,12 +509,97 @@ impl Planner {
         Step::Moved(p)
     }
 
-    /// Nothing acceptable along the field: stay if staying is safe, else take the step that
-    /// leaves the most room.
+    /// The step a trolley takes when it heads along `dir` (a unit vector) for `len` metres,
+    /// as its body allows: the speed held to what it can stop from before the free distance
+    /// ahead runs out ([`MotionProfile::safe_speed_mps`]), then the velocity moved to the
+    /// nearest drivable one ([`MotionProfile::reachable`]). The ideal trolley steps exactly
+    /// `dir·len`.
+    fn candidate(
+        &self,
+        view: &WorldView<'_>,
+        here: Point2<Real>,
+        dir: Vector2<Real>,
+        len: Real,
+        dt_s: Real,
+    ) -> (Point2<Real>, Vector2<Real>) {
+        if !self.profile.is_physical() {
+            return (here + dir * len, dir * (len / dt_s));
+        }
+        let mut speed = len / dt_s;
+        if self.profile.brake_mps2.is_finite() || self.profile.reaction_s > 0.0 {
+            let reach = self.profile.stop_distance_m(speed) + speed * dt_s;
+            let free = free_distance(view.statics, here, dir, self.static_margin_m(), reach);
+            // The free distance counts from here; this step uses `speed·dt` of it.
+            speed = speed.min(self.profile.safe_speed_mps((free - speed * dt_s).max(0.0)));
+        }
+        let v = self.profile.reachable(self.vel, dir * speed, dt_s);
+        (here + v * dt_s, v)
+    }
+
+    /// Room to keep from shelves and walls [m].
+    fn static_margin_m(&self) -> Real {
+        let profile = self.profile.static_margin_m + self.profile.uncertainty_m();
+        self.cfg.static_margin_m.max(profile)
+    }
+
+    /// Room to keep from a moving obstacle of `kind` [m]: its margin, grown by the uncertainty
+    /// of this trolley's pose, and for another trolley by that of its pose too (the store's
+    /// trolleys share one profile; a device-driven neighbour is where its noisy pose says).
+    fn moving_margin_m(&self, kind: ObstacleKind) -> Real {
+        let u = self.profile.uncertainty_m();
+        let own = match kind {
+            ObstacleKind::Person => self.profile.person_margin_m + u,
+            ObstacleKind::Trolley => self.profile.trolley_margin_m + 2.0 * u,
+        };
+        self.cfg.moving_margin_m.max(own)
+    }
+
+    /// The speed limit of the way ahead [m/s]: on a stop leg, what still lets the trolley come
+    /// to rest on the goal ([`MotionProfile::stop_speed_mps`] of the route left); before a
+    /// corner of the route, what lets it take the corner
+    /// ([`MotionProfile::corner_speed_mps`]) after braking over the distance to it. No limit
+    /// for the ideal trolley.
+    fn approach_speed_mps(&self, leg: &Leg, here: Point2<Real>, dt_s: Real) -> Real {
+        if !self.profile.is_physical() {
+            return Real::INFINITY;
+        }
+        let local = leg.route[leg.idx];
+        let to_local = (local - here).norm();
+        let mut cap = Real::INFINITY;
+        if leg.stop {
+            cap = self
+                .profile
+                .stop_speed_mps(to_local + leg.suffix[leg.idx], dt_s);
+        }
+        if let Some(&next) = leg.route.get(leg.idx + 1)
+            && let (Some(a), Some(b)) = (
+                (local - here).try_normalize(1e-6),
+                (next - local).try_normalize(1e-6),
+            )
+        {
+            let turn = a.dot(&b).clamp(-1.0, 1.0).acos();
+            let v_c = self
+                .profile
+                .corner_speed_mps(turn, self.cfg.corner_deviation_m);
+            let brake = self.profile.brake_mps2;
+            cap = cap.min((v_c * v_c + 2.0 * brake * to_local).sqrt());
+        }
+        cap
+    }
+
+    /// The step of a trolley that wants to stand: braking hardest, straight on (the ideal
+    /// trolley stands at once).
+    fn brake_step(&self, here: Point2<Real>, dt_s: Real) -> (Point2<Real>, Vector2<Real>) {
+        let v = self.profile.braked(self.vel, dt_s);
+        (here + v * dt_s, v)
+    }
+
+    /// Nothing acceptable along the field: stand (brake) if that is safe, else take the step
+    /// that leaves the most room.
     ///
     /// "Most room" is lexicographic: first no collision and the margins kept (`hard ≥ 0`), then
-    /// the most room left should the trolley stop there (`ahead`): getting out of a walking
-    /// person's way matters, but never more than not touching anything now.
+    /// the most room left should the trolley stop from there (`ahead`): getting out of a
+    /// walking person's way matters, but never more than not touching anything now.
     fn evade(&mut self, view: &WorldView<'_>, here: Point2<Real>, len: Real, dt_s: Real) -> Step {
         let key = |(hard, ahead): (Real, Real)| {
             if hard >= 0.0 {
@@ -317,33 +608,47 @@ impl Planner {
                 (hard, Real::NEG_INFINITY)
             }
         };
-        let stay = self.room(view, here, here);
+        let (stand_p, stand_v) = self.brake_step(here, dt_s);
+        let stay = self.room(view, here, stand_p, stand_v, dt_s);
         if stay.0 >= 0.0 && stay.1 >= 0.0 {
-            self.vel = Vector2::zeros();
-            return Step::Waiting(WaitReason::Blocked);
+            return self.stand_or_move(stand_p, dt_s);
         }
         let n = (360.0 / self.cfg.heading_step_deg.max(1.0)).ceil() as usize;
-        let mut best = (key(stay), here);
+        let mut best = (key(stay), stand_p);
         for frac in [1.0, 0.5] {
             for k in 0..n {
                 let a = (k as Real) * std::f32::consts::TAU / n as Real;
-                let p = here + Vector2::new(a.cos(), a.sin()) * (len * frac);
+                let dir = Vector2::new(a.cos(), a.sin());
+                let (p, v) = self.candidate(view, here, dir, len * frac, dt_s);
                 // Backing away from a person never buys a collision with a shelf: a step
-                // into a static obstacle is no candidate, however the moving ones stand.
-                if static_room(view.statics, here, p) < 0.0 {
+                // into a static obstacle (or one it could not stop from before a shelf) is no
+                // candidate, however the moving ones stand.
+                if static_room(view.statics, here, p) < 0.0
+                    || self.braking_room(
+                        view.statics,
+                        p,
+                        v,
+                        self.static_margin_from(view.statics, here),
+                    ) < 0.0
+                {
                     continue;
                 }
-                let s = key(self.room(view, here, p));
+                let s = key(self.room(view, here, p, v, dt_s));
                 if s.0 > best.0.0 || (s.0 == best.0.0 && s.1 > best.0.1) {
                     best = (s, p);
                 }
             }
         }
-        if best.1 == here {
+        self.stand_or_move(best.1, dt_s)
+    }
+
+    /// Takes a step to `p`; at rest where the trolley is, that is waiting (blocked).
+    fn stand_or_move(&mut self, p: Point2<Real>, dt_s: Real) -> Step {
+        if p == self.pos {
             self.vel = Vector2::zeros();
             Step::Waiting(WaitReason::Blocked)
         } else {
-            self.commit(best.1, dt_s)
+            self.commit(p, dt_s)
         }
     }
 
@@ -357,6 +662,7 @@ impl Planner {
         dir: Vector2<Real>,
         towards: Vector2<Real>,
         len: Real,
+        dt_s: Real,
     ) -> Option<Point2<Real>> {
         let da = self.cfg.heading_step_deg.max(1.0).to_radians();
         let quarter = (std::f32::consts::FRAC_PI_2 / da).round() as i32;
@@ -375,8 +681,11 @@ impl Planner {
             };
             let signs: &[Real] = if k == 0 { &[1.0] } else { &[first, -first] };
             for &s in signs {
-                let p = here + rotate(dir, s * k as Real * da) * (len * frac);
-                if this.slack(view, here, p) >= 0.0 {
+                let heading = rotate(dir, s * k as Real * da);
+                let (p, v) = this.candidate(view, here, heading, len * frac, dt_s);
+                // A candidate its body holds back to nothing is no step that way.
+                let moves = v.norm() > AT_REST_MPS || len <= 0.0;
+                if moves && this.slack(view, here, p, v, dt_s) >= 0.0 {
                     if k > 0 {
                         this.side = s;
                     }
@@ -392,24 +701,47 @@ impl Planner {
                 }
             }
         }
-        if self.slack(view, here, here) >= 0.0 {
-            return None; // waiting is safe: better than backing off
+        let (stand_p, stand_v) = self.brake_step(here, dt_s);
+        if self.slack(view, here, stand_p, stand_v, dt_s) >= 0.0 {
+            return None; // standing (braking) is safe: better than backing off
         }
         (quarter + 1..=half).find_map(|k| try_at(self, k, 1.0))
     }
 
-    /// Room left by a step `p0 → p1` [m]: the smallest clearance at its end and middle, from
-    /// static obstacles and walls and from moving obstacles at their predicted positions, minus
-    /// the required margins. The step is safe when this is ≥ 0.
-    fn slack(&self, view: &WorldView<'_>, p0: Point2<Real>, p1: Point2<Real>) -> Real {
-        let (hard, ahead) = self.room(view, p0, p1);
+    /// Room left by a step `p0 → p1` taken at velocity `v1` [m]: see [`Self::room`]. The step is
+    /// safe when this is ≥ 0.
+    fn slack(
+        &self,
+        view: &WorldView<'_>,
+        p0: Point2<Real>,
+        p1: Point2<Real>,
+        v1: Vector2<Real>,
+        dt_s: Real,
+    ) -> Real {
+        let (hard, ahead) = self.room(view, p0, p1, v1, dt_s);
         hard.min(ahead)
     }
 
     /// The two parts of [`Self::slack`]: `hard`, the room at the step's end and middle (below 0
-    /// is a collision, or closer than the margins), and `ahead`, the room left if the trolley
-    /// stopped there and moving obstacles walked on for `moving_horizon_s`.
-    fn room(&self, view: &WorldView<'_>, p0: Point2<Real>, p1: Point2<Real>) -> (Real, Real) {
+    /// is a collision, or closer than the margins), and `ahead`, the room left should the
+    /// trolley stop from there while the moving obstacles walk on.
+    ///
+    /// The ideal trolley stops at `p1` at once, and the moving obstacles walk on for
+    /// `moving_horizon_s`. A physical one brakes from `v1` ([`MotionProfile::braking_offset`]):
+    /// `hard` then also holds the static margin along its whole stopping distance, and
+    /// `ahead` the moving margins over the whole braking horizon (at least
+    /// `moving_horizon_s`), the obstacles going on at their velocities.
+    fn room(
+        &self,
+        view: &WorldView<'_>,
+        p0: Point2<Real>,
+        p1: Point2<Real>,
+        v1: Vector2<Real>,
+        dt_s: Real,
+    ) -> (Real, Real) {
+        if self.profile.is_physical() {
+            return self.physical_room(view, p0, p1, v1, dt_s);
+        }
         let mid = p0 + (p1 - p0) * 0.5;
         let r = view.statics.radius_m();
         let s = static_room(view.statics, p0, p1) - self.cfg.static_margin_m;
@@ -439,6 +771,81 @@ impl Planner {
             }
         }
         (s.min(m - self.cfg.moving_margin_m), ahead)
+    }
+
+    /// The static margin a step from `here` must keep: the margin, or, where the trolley is
+    /// already closer than that (squeezed in, or put there), no closer than it is [m].
+    fn static_margin_from(&self, w: &StaticWorld, here: Point2<Real>) -> Real {
+        self.static_margin_m().min(w.clearance_near(here) - 1e-3)
+    }
+
+    /// Room left along a stop from `p` at velocity `v`, `margin_m` taken off [m].
+    fn braking_room(
+        &self,
+        w: &StaticWorld,
+        p: Point2<Real>,
+        v: Vector2<Real>,
+        margin_m: Real,
+    ) -> Real {
+        if v.norm() <= AT_REST_MPS {
+            return Real::INFINITY;
+        }
+        let stop = p + self.profile.braking_offset(v, Real::INFINITY);
+        static_room(w, p, stop) - margin_m
+    }
+
+    /// [`Self::room`] of a physical trolley.
+    fn physical_room(
+        &self,
+        view: &WorldView<'_>,
+        p0: Point2<Real>,
+        p1: Point2<Real>,
+        v1: Vector2<Real>,
+        dt_s: Real,
+    ) -> (Real, Real) {
+        let mid = p0 + (p1 - p0) * 0.5;
+        let r = view.statics.radius_m();
+        let margin = self.static_margin_from(view.statics, p0);
+        let mut hard = static_room(view.statics, p0, p1) - margin;
+        hard = hard.min(self.braking_room(view.statics, p1, v1, margin));
+        // The trolley's stop from p1, sampled: it goes on for the reaction time, then brakes.
+        let horizon = self
+            .cfg
+            .moving_horizon_s
+            .max(self.profile.stop_time_s(v1.norm()) + dt_s);
+        let mut at = [(0.0, p1); HORIZON_SAMPLES + 1];
+        for (j, slot) in at.iter_mut().enumerate().skip(1) {
+            let t = horizon * j as Real / HORIZON_SAMPLES as Real;
+            *slot = (t, p1 + self.profile.braking_offset(v1, t));
+        }
+        let travel = (at[HORIZON_SAMPLES].1 - p1).norm();
+        let mut ahead = Real::INFINITY;
+        for o in view.moving {
+            let margin = self.moving_margin_m(o.kind);
+            let at_mid = (o.now + o.next) * 0.5;
+            let reach = travel + o.velocity.norm() * horizon;
+            let lb = o.lower_bound(p1, o.next).min(o.lower_bound(mid, at_mid)) - r - margin;
+            if lb - reach > hard.min(ahead).min(1.0) {
+                continue;
+            }
+            let d = o
+                .surface_at(p1, o.next)
+                .distance
+                .min(o.surface_at(mid, at_mid).distance)
+                - r
+                - margin;
+            hard = hard.min(d);
+            // Over the horizon: the obstacle's bounding circle against the trolley's stop,
+            // piece by piece (exact for discs, which people and trolleys are; a polygon counts
+            // as its bounding circle there, on the safe side).
+            let (c, bound_r) = o.bounding_circle_at(o.next);
+            let rel = |(t, q): (Real, Point2<Real>)| q - (c + o.velocity * t);
+            for w in at.windows(2) {
+                let gap = segment_origin_distance(rel(w[0]), rel(w[1])) - bound_r - r - margin;
+                ahead = ahead.min(gap);
+            }
+        }
+        (hard, ahead)
     }
 
     /// Advances to the next waypoint once it is in sight; re-plans when the current one is lost.
@@ -555,6 +962,7 @@ impl Planner {
         here: Point2<Real>,
         local: Point2<Real>,
         len: Real,
+        dt_s: Real,
     ) -> Option<Point2<Real>> {
         let Mode::Escape {
             heading,
@@ -582,8 +990,8 @@ impl Planner {
             if k < 0 && sense * (axis.x * h.y - axis.y * h.x) < 0.0 {
                 h = axis; // a whole hexagon turn would pass the goal's bearing: stop at it
             }
-            let p = here + h * len;
-            if self.slack(view, here, p) >= 0.0 {
+            let (p, v) = self.candidate(view, here, h, len, dt_s);
+            if v.norm() > AT_REST_MPS && self.slack(view, here, p, v, dt_s) >= 0.0 {
                 self.mode = Mode::Escape {
                     heading: h,
                     sense,
@@ -653,6 +1061,49 @@ fn static_room(w: &StaticWorld, p0: Point2<Real>, p1: Point2<Real>) -> Real {
     s
 }
 
+/// Room closer than this counts as none in [`free_distance`] [m].
+const TRACE_EPS_M: Real = 1e-3;
+
+/// How far the trolley at `p` can go along the unit vector `dir` keeping `margin_m` from
+/// shelves and walls, up to `max_m` [m]. Sphere tracing: each clearance is a step that cannot
+/// hit anything. Where the trolley is already closer than the margin, the way counts as free
+/// while it gets no closer than it is.
+fn free_distance(
+    w: &StaticWorld,
+    p: Point2<Real>,
+    dir: Vector2<Real>,
+    margin_m: Real,
+    max_m: Real,
+) -> Real {
+    // Squeezed within the margin already: no closer than it is, so that it can drive out (at
+    // the start, the room left is then twice the trace's resolution, not none).
+    let margin = margin_m.min(w.clearance_near(p) - 2.0 * TRACE_EPS_M);
+    let mut s = 0.0;
+    for _ in 0..TRACE_STEPS {
+        let c = w.clearance_near(p + dir * s) - margin;
+        if c <= TRACE_EPS_M {
+            return s;
+        }
+        s += c;
+        if s >= max_m {
+            return max_m;
+        }
+    }
+    s
+}
+
+/// Distance from the origin to the segment `ab` [m].
+fn segment_origin_distance(a: Vector2<Real>, b: Vector2<Real>) -> Real {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    let t = if len2 > 0.0 {
+        (-a.dot(&ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + ab * t).norm()
+}
+
 impl Leg {
     fn new(goal: Point2<Real>, tolerance_m: Real, route: Vec<Point2<Real>>) -> Self {
         let mut suffix = vec![0.0; route.len()];
@@ -665,8 +1116,15 @@ impl Leg {
             route,
             suffix,
             idx: 0,
+            stop: true,
         }
     }
+}
+
+/// Whether `p` is within `tolerance_m` of `goal`, computed in f64 like an outside checker.
+pub fn reached(p: Point2<Real>, goal: Point2<Real>, tolerance_m: Real) -> bool {
+    let (dx, dy) = (f64::from(p.x - goal.x), f64::from(p.y - goal.y));
+    (dx * dx + dy * dy).sqrt() <= f64::from(tolerance_m)
 }
 
 #[cfg(test)]
@@ -674,6 +1132,7 @@ mod tests {
     use super::*;
     use crate::geometry::demo_store;
     use crate::geometry::shape::Obstacle;
+    use crate::geometry::store_map::TrolleyProfile;
     use crate::planner::world::MovingObstacle;
 
     /// People of radius 0.3 m at `(centre, velocity)`, as the store's sensors report them.
@@ -706,7 +1165,7 @@ mod tests {
                 cfg.clone(),
                 FieldKind::Improved,
                 Point2::new(bay[0], bay[1]),
-                1.2,
+                MotionProfile::ideal(1.2),
             );
             let stop = Point2::new(till.stop[0], till.stop[1]);
             planner.set_goal(&world, stop, 0.3).unwrap();
@@ -767,7 +1226,12 @@ mod tests {
         for gap_cm in [1, 3, 6] {
             for k in 0..12 {
                 let start = Point2::new(4.0 - 0.25 - gap_cm as Real / 100.0, 5.0);
-                let mut planner = Planner::new(cfg.clone(), FieldKind::Improved, start, 1.2);
+                let mut planner = Planner::new(
+                    cfg.clone(),
+                    FieldKind::Improved,
+                    start,
+                    MotionProfile::ideal(1.2),
+                );
                 planner
                     .set_goal(&world, Point2::new(1.0, 5.0), 0.2)
                     .unwrap();
@@ -797,6 +1261,57 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// Found by the fleet (30 trolleys): a trolley whose detour world held a standing trolley
+    /// 3 cm from its footprint could not move at all. Every way traced as no room, because
+    /// the room it may not give up started at its own clearance; it stood for good, and the
+    /// queue behind it with it.
+    #[test]
+    fn a_trolley_squeezed_within_its_margin_drives_out() {
+        let cfg = PlannerConfig::default();
+        let profile = MotionProfile::of_trolleys(&TrolleyProfile::default());
+        for gap_cm in [0.5, 1.0, 3.0, 8.0] {
+            let gap = gap_cm as Real / 100.0;
+            // A standing trolley as a static disc north-west of the trolley, `gap` away.
+            let dir = Vector2::new(-0.6, 0.8);
+            let start = Point2::new(5.0, 5.0);
+            let other = start + dir * (0.5 + gap);
+            let disc = Obstacle::circle([other.x, other.y], 0.25).unwrap();
+            let world = StaticWorld::new(
+                Point2::new(0.0, 0.0),
+                Point2::new(10.0, 10.0),
+                vec![disc],
+                0.25,
+                &cfg,
+            );
+            let mut planner = Planner::new(cfg.clone(), FieldKind::Improved, start, profile);
+            planner
+                .set_goal(&world, Point2::new(8.0, 1.0), 0.2)
+                .unwrap();
+            let view = WorldView {
+                statics: &world,
+                moving: &[],
+            };
+            let mut moved = 0;
+            for _ in 0..20 {
+                let before = world.clearance_exact(planner.pos());
+                if matches!(planner.step(&view, 0.1), Step::Moved(_)) {
+                    moved += 1;
+                }
+                let after = world.clearance_exact(planner.pos());
+                assert!(
+                    after >= before.min(0.1) - 1e-4,
+                    "{gap_cm} cm: {before} → {after}"
+                );
+            }
+            assert_eq!(moved, 20, "{gap_cm} cm: stood {} of 20 steps", 20 - moved);
+            assert!(
+                (planner.pos() - start).norm() > 0.3,
+                "{gap_cm} cm: {:?}",
+                planner.pos()
+            );
         }
     }
 }

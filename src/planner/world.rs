@@ -8,7 +8,7 @@ use nalgebra::{Point2, Vector2};
 use parry2d::bounding_volume::Aabb;
 
 use super::config::PlannerConfig;
-use super::route::RouteGraph;
+use super::route::{Floor, RouteGraph};
 use super::scenario::ObstacleKind;
 use crate::geometry::Real;
 use crate::geometry::index::GridIndex;
@@ -83,6 +83,13 @@ impl MovingObstacle {
         self.shape.surface(p - at)
     }
 
+    /// The obstacle's bounding circle at translation `at`: centre [m] and radius [m] (exactly
+    /// the obstacle for a disc).
+    #[inline]
+    pub fn bounding_circle_at(&self, at: Vector2<Real>) -> (Point2<Real>, Real) {
+        (self.center + at, self.bound_r)
+    }
+
     /// A lower bound of the distance from `p` to the obstacle at translation `at` [m] (cheap).
     #[inline]
     pub fn lower_bound(&self, p: Point2<Real>, at: Vector2<Real>) -> Real {
@@ -97,6 +104,24 @@ pub struct WorldView<'a> {
     pub statics: &'a StaticWorld,
     /// People and other trolleys, now and predicted.
     pub moving: &'a [MovingObstacle],
+}
+
+impl Floor for StaticWorld {
+    fn radius_m(&self) -> Real {
+        self.radius_m
+    }
+    fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+    fn clearance_exact(&self, p: Point2<Real>) -> Real {
+        StaticWorld::clearance_exact(self, p)
+    }
+    fn clearance_near(&self, p: Point2<Real>) -> Real {
+        StaticWorld::clearance_near(self, p)
+    }
+    fn segment_clear(&self, a: Point2<Real>, b: Point2<Real>, need_m: Real) -> bool {
+        StaticWorld::segment_clear(self, a, b, need_m)
+    }
 }
 
 impl StaticWorld {
@@ -134,7 +159,7 @@ impl StaticWorld {
             p.min,
             p.max,
             p.obstacles,
-            map.trolley_radius_m,
+            map.trolley.radius_m,
             cfg,
         ))
     }

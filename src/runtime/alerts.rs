@@ -1,24 +1,29 @@
 //! The alerts that hold for a while, decided once on the server for every dashboard: which are
 //! active now (for the dashboard's snapshot, so a dashboard opened later sees them too), and the
-//! one alert no trolley task raises, a bill left open at the till for long (`bill_long`).
+//! two alerts no trolley task raises, a stay too long: a bill left open at the till
+//! (`bill_long`) and a trolley nobody collects at the pickup bay (`pickup_long`).
 //!
-//! A watcher task follows the fleet's events. A trolley whose phase becomes `at_till` starts a
-//! clock; once it has stood there longer than `TILLWAY_BILL_LONG_MS` (default 5 min, wall time:
+//! A watcher task follows the fleet's events. A trolley whose phase becomes `at_till` (or
+//! `ready_for_pickup`) starts a clock; once it has stood there longer than
+//! `TILLWAY_BILL_LONG_MS` (default 5 min; `TILLWAY_PICKUP_LONG_MS`, default 10 min; wall time:
 //! a cashier's minutes do not run faster with `TILLWAY_SIM_SPEED`) the watcher raises
-//! `bill_long` through [`Fleet::alert`], once per stay. Every alert is active from its event
-//! until it is over:
+//! `bill_long` (`pickup_long`) through [`Fleet::alert`], once per stay. Every alert is active
+//! from its event until it is over:
 //!
 //! | kind          | over when                                                     |
 //! |---------------|---------------------------------------------------------------|
 //! | `stale_pose`  | `pose_recovered` for the trolley                              |
 //! | `bill_long`   | the trolley leaves `at_till` (paid, or its trip ended)        |
+//! | `pickup_long` | the trolley leaves `ready_for_pickup` (collected)             |
 //! | `unreachable` | the trolley's phase changes (a new goal is planned afresh)    |
 //! | `stuck`       | `unstuck` for the trolley, or its phase changes               |
+//! | `off_plan`    | `on_plan` for the trolley                                     |
 //! | `help`        | the trolley's phase changes (somebody dealt with its trip)    |
 //!
 //! Dashboards apply the same rules to the live events, so an open page and one opened later
 //! agree. On a lag the watcher rebuilds its clocks from a fleet snapshot; after a restart a
-//! trolley found at its till starts its clock at the restart (the arrival time is not saved).
+//! trolley found at its till (or the pickup bay) starts its clock at the restart (the arrival
+//! time is not saved).
 //!
 //! Rejected: deciding `bill_long` in the page (each dashboard counted from when *it* saw the
 //! trolley arrive, so two dashboards disagreed and a reloaded one forgot) and a timer per
@@ -44,7 +49,7 @@ pub struct ActiveAlert {
     /// What.
     pub kind: AlertKind,
     /// Since when [ms since the Unix epoch]: for `bill_long` when the trolley reached its till,
-    /// else when the alert was raised.
+    /// for `pickup_long` when it reached the pickup bay, else when the alert was raised.
     pub since_ms: u64,
 }
 
@@ -91,6 +96,7 @@ impl Alerts {
         match kind {
             AlertKind::PoseRecovered => self.clear(trolley, &[AlertKind::StalePose]),
             AlertKind::Unstuck => self.clear(trolley, &[AlertKind::Stuck]),
+            AlertKind::OnPlan => self.clear(trolley, &[AlertKind::OffPlan]),
             kind => self.raise(trolley, kind, now_ms()),
         }
     }
@@ -102,29 +108,60 @@ fn now_ms() -> u64 {
         .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
 }
 
+/// How long a trolley may stand where a person must come to it before an alert says so.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StayLimits {
+    /// At its till (`bill_long`, `TILLWAY_BILL_LONG_MS`).
+    pub bill_long: Duration,
+    /// At the pickup bay (`pickup_long`, `TILLWAY_PICKUP_LONG_MS`).
+    pub pickup_long: Duration,
+}
+
+impl StayLimits {
+    /// The alert a stay in `phase` raises when it lasts too long, and after how long.
+    fn of(&self, phase: Option<TripPhase>) -> Option<(AlertKind, Duration)> {
+        match phase? {
+            TripPhase::AtTill => Some((AlertKind::BillLong, self.bill_long)),
+            TripPhase::ReadyForPickup => Some((AlertKind::PickupLong, self.pickup_long)),
+            _ => None,
+        }
+    }
+}
+
+/// A trolley's stay where a stay can be too long.
+#[derive(Debug, Clone, Copy)]
+struct Stay {
+    /// The alert it raises.
+    kind: AlertKind,
+    /// After how long.
+    limit: Duration,
+    /// Since when (monotonic, wall ms).
+    since: Instant,
+    since_ms: u64,
+    /// Whether its alert was raised.
+    raised: bool,
+}
+
 /// What the watcher knows of one trolley.
 #[derive(Debug, Clone, Copy)]
 struct Seen {
     phase: Option<TripPhase>,
-    /// Since when it stands at its till (monotonic, wall ms), while it does.
-    at_till: Option<(Instant, u64)>,
-    /// Whether `bill_long` was raised for this stay.
-    raised: bool,
+    /// Its stay at the till or the pickup bay, while it lasts.
+    stay: Option<Stay>,
 }
 
-/// The watcher's state: the trolleys' phases and till clocks.
+/// The watcher's state: the trolleys' phases and stay clocks.
 struct Watch {
     alerts: Alerts,
+    limits: StayLimits,
     seen: BTreeMap<u32, Seen>,
 }
 
 impl Watch {
     fn phase(&mut self, trolley: u32, info: &PhaseInfo) {
-        let now = (Instant::now(), now_ms());
         let s = self.seen.entry(trolley).or_insert(Seen {
             phase: None,
-            at_till: None,
-            raised: false,
+            stay: None,
         });
         if s.phase != info.phase {
             self.alerts.clear(
@@ -133,13 +170,20 @@ impl Watch {
             );
         }
         s.phase = info.phase;
-        if info.phase == Some(TripPhase::AtTill) {
-            s.at_till.get_or_insert(now);
-        } else {
-            s.at_till = None;
-            s.raised = false;
-            self.alerts.clear(trolley, &[AlertKind::BillLong]);
+        let kind = self.limits.of(info.phase);
+        if s.stay.map(|st| st.kind) == kind.map(|k| k.0) {
+            return;
         }
+        if let Some(old) = s.stay.take() {
+            self.alerts.clear(trolley, &[old.kind]);
+        }
+        s.stay = kind.map(|(kind, limit)| Stay {
+            kind,
+            limit,
+            since: Instant::now(),
+            since_ms: now_ms(),
+            raised: false,
+        });
     }
 
     /// Starts again from the fleet as it is now (at start, and after a lag).
@@ -154,46 +198,55 @@ impl Watch {
         }
     }
 
-    /// Raises `bill_long` for every trolley at its till longer than `limit`.
-    fn check(&mut self, fleet: &Fleet, limit: Duration) {
+    /// Raises `bill_long` or `pickup_long` for every trolley that stayed longer than its limit.
+    fn check(&mut self, fleet: &Fleet) {
         for (&n, s) in &mut self.seen {
-            let Some((since, since_ms)) = s.at_till else {
+            let Some(st) = s.stay.as_mut() else {
                 continue;
             };
-            if s.raised || since.elapsed() < limit {
+            if st.raised || st.since.elapsed() < st.limit {
                 continue;
             }
-            s.raised = true;
+            st.raised = true;
             // Recorded before it is sent: a dashboard that subscribes in between finds it in
             // its snapshot, or in the event, or both (the page keeps one per trolley and kind).
-            self.alerts.raise(n, AlertKind::BillLong, since_ms);
-            tracing::info!(
-                trolley.id = n,
-                at_till_ms = since.elapsed().as_millis() as u64,
-                "trolley {n}'s bill is open at the till for long"
-            );
-            if fleet.alert(n, AlertKind::BillLong).is_err() {
-                self.alerts.clear(n, &[AlertKind::BillLong]);
+            self.alerts.raise(n, st.kind, st.since_ms);
+            let stayed_ms = st.since.elapsed().as_millis() as u64;
+            match st.kind {
+                AlertKind::PickupLong => tracing::info!(
+                    trolley.id = n,
+                    at_pickup_ms = stayed_ms,
+                    "trolley {n} waits at the pickup bay for long"
+                ),
+                _ => tracing::info!(
+                    trolley.id = n,
+                    at_till_ms = stayed_ms,
+                    "trolley {n}'s bill is open at the till for long"
+                ),
+            }
+            if fleet.alert(n, st.kind).is_err() {
+                self.alerts.clear(n, &[st.kind]);
             }
         }
     }
 }
 
-/// How often the till clocks are read: a tenth of the limit, between 50 ms and 1 s (so an alert
-/// comes at most 10 % or 1 s late).
+/// How often the stay clocks are read: a tenth of the shorter limit, between 50 ms and 1 s (so
+/// an alert comes at most 10 % or 1 s late).
 fn check_every(limit: Duration) -> Duration {
     (limit / 10).clamp(Duration::from_millis(50), Duration::from_secs(1))
 }
 
 /// The watcher: follows `fleet` into `alerts` until `shutdown` (or the fleet's end).
-pub async fn watch(fleet: Fleet, alerts: Alerts, bill_long: Duration, shutdown: CancellationToken) {
+pub async fn watch(fleet: Fleet, alerts: Alerts, limits: StayLimits, shutdown: CancellationToken) {
     let mut events = fleet.subscribe(); // before the snapshot: nothing falls in between
     let mut w = Watch {
         alerts,
+        limits,
         seen: BTreeMap::new(),
     };
     w.resync(&fleet).await;
-    let mut tick = interval(check_every(bill_long));
+    let mut tick = interval(check_every(limits.bill_long.min(limits.pickup_long)));
     tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
     loop {
         tokio::select! {
@@ -209,7 +262,7 @@ pub async fn watch(fleet: Fleet, alerts: Alerts, bill_long: Duration, shutdown: 
                 }
                 Err(RecvError::Closed) => return,
             },
-            _ = tick.tick() => w.check(&fleet, bill_long),
+            _ = tick.tick() => w.check(&fleet),
         }
     }
 }
@@ -227,12 +280,48 @@ mod tests {
         }
     }
 
+    fn watch() -> Watch {
+        Watch {
+            alerts: Alerts::default(),
+            limits: StayLimits {
+                bill_long: Duration::from_secs(300),
+                pickup_long: Duration::from_secs(600),
+            },
+            seen: BTreeMap::new(),
+        }
+    }
+
+    #[test]
+    fn issue_13_a_stay_at_the_pickup_bay_starts_its_own_clock_and_collecting_ends_it() {
+        let mut w = watch();
+        w.phase(4, &info(Some(TripPhase::AtTill)));
+        w.alerts.raise(4, AlertKind::BillLong, 1);
+        w.phase(4, &info(Some(TripPhase::ReadyForPickup)));
+        let st = w.seen[&4].stay.unwrap();
+        assert_eq!(
+            (st.kind, st.limit, st.raised),
+            (AlertKind::PickupLong, Duration::from_secs(600), false)
+        );
+        assert!(
+            w.alerts.active().is_empty(),
+            "leaving the till ends bill_long"
+        );
+        w.alerts.raise(4, AlertKind::PickupLong, 2);
+        // A phase event that keeps it at the bay keeps the clock and the alert.
+        w.phase(4, &info(Some(TripPhase::ReadyForPickup)));
+        assert_eq!(w.seen[&4].stay.unwrap().since, st.since);
+        assert_eq!(w.alerts.active().len(), 1);
+        w.phase(4, &info(Some(TripPhase::Released)));
+        assert!(w.seen[&4].stay.is_none());
+        assert!(w.alerts.active().is_empty(), "collecting ends pickup_long");
+        for p in [TripPhase::Returning, TripPhase::Parked, TripPhase::ToPickup] {
+            assert_eq!(w.limits.of(Some(p)), None, "{p}");
+        }
+    }
+
     #[test]
     fn alerts_hold_until_their_end() {
-        let mut w = Watch {
-            alerts: Alerts::default(),
-            seen: BTreeMap::new(),
-        };
+        let mut w = watch();
         w.phase(4, &info(Some(TripPhase::Queued)));
         w.phase(5, &info(Some(TripPhase::ToQueue)));
         w.alerts.on_alert(3, AlertKind::StalePose);

@@ -20,9 +20,27 @@ use crate::db::{self, Db};
 use crate::domain::audit::{Audit, AuditFacts, AuditRules, decide};
 use crate::domain::bill::{Amount, BillEvent, BillState};
 use crate::domain::money::Minor;
-use crate::error::ApiError;
-use crate::runtime::bills::Bills;
+use crate::runtime::bills::{Bills, WriterError};
 use crate::runtime::events::{Event, EventHub};
+
+/// Why a trolley's audit or bill log could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum AuditError {
+    /// An entry of the stored log is not a bill event.
+    #[error("bill {bill}: unreadable log entry: {source}")]
+    UnreadableEntry {
+        /// The bill.
+        bill: i64,
+        /// Why it does not parse.
+        source: serde_json::Error,
+    },
+    /// The bill writer could not answer the bill.
+    #[error(transparent)]
+    Bills(#[from] WriterError),
+    /// The database failed.
+    #[error(transparent)]
+    Db(#[from] sqlx::Error),
+}
 
 /// The handle. Cheap to clone.
 #[derive(Debug, Clone)]
@@ -204,7 +222,7 @@ impl Audits {
     }
 
     /// The log of `trolley`'s current (unpaid) bill.
-    pub async fn log(&self, db: &Db, trolley: i64) -> Result<BillLog, ApiError> {
+    pub async fn log(&self, db: &Db, trolley: i64) -> Result<BillLog, AuditError> {
         let Some((row, events)) = db::bills::current(db, trolley).await? else {
             return Ok(BillLog {
                 trolley,
@@ -214,12 +232,11 @@ impl Audits {
         };
         let mut entries = Vec::with_capacity(events.len());
         for (seq, text) in events.iter().enumerate() {
-            let e: BillEvent = serde_json::from_str(text).map_err(|e| {
-                ApiError::Internal(anyhow::anyhow!(
-                    "bill {}: unreadable log entry: {e}",
-                    row.id
-                ))
-            })?;
+            let e: BillEvent =
+                serde_json::from_str(text).map_err(|source| AuditError::UnreadableEntry {
+                    bill: row.id,
+                    source,
+                })?;
             entries.push(LogEntry::new(seq, &e));
         }
         Ok(BillLog {
@@ -235,7 +252,7 @@ impl Audits {
         db: &Db,
         bills: &Bills,
         trolley: i64,
-    ) -> Result<AuditAnswer, ApiError> {
+    ) -> Result<AuditAnswer, AuditError> {
         let bill = bills.get(trolley).await?;
         let log = self.log(db, trolley).await?;
         let customer_voids = log.entries.iter().filter(|e| e.kind == "void").count();

@@ -6,8 +6,8 @@
 //! first answer), writes the whole batch's log rows in ONE transaction, and only then answers
 //! — so no scan is acknowledged before it is on disk, and many scans share one fsync.
 //!
-//! On a failed commit every command of the batch is answered 503 and the bills it touched are
-//! reloaded from the log, so memory never runs ahead of the database.
+//! On a failed commit every command of the batch is answered [`WriterError::NotSaved`] and the
+//! bills it touched are reloaded from the log, so memory never runs ahead of the database.
 //!
 //! Rejected: a transaction per request (one fsync per scan caps SQLite at its single-row
 //! commit rate, below the target once HTTP shares the cores) and a mutex per bill (the same
@@ -24,12 +24,12 @@ use tokio::sync::{mpsc, oneshot};
 use crate::db::bills::{BillRow, EventRow, HeaderChange};
 use crate::db::{self, Db};
 use crate::domain::bill::{
-    Bill, BillError, BillErrorKind, BillEvent, BillView, LineView, Outcome, Scan, ScanId, Void,
+    Bill, BillError, BillEvent, BillView, LineView, Outcome, Scan, ScanId, Void,
 };
 use crate::domain::gtin::Resolution;
 use crate::domain::money::{Currency, Minor};
 use crate::domain::product::Product;
-use crate::error::ApiError;
+use crate::runtime::catalogue::CatalogueError;
 use crate::runtime::events::{Event, EventHub};
 use crate::telemetry::ScanStats;
 
@@ -77,7 +77,37 @@ impl ScanAnswer {
     }
 }
 
-type Reply<T> = oneshot::Sender<Result<T, ApiError>>;
+/// Why the bill writer refused or failed a command, or a stored bill could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum WriterError {
+    /// The bill refuses the event: a conflict with its state, or a request it can never take.
+    #[error(transparent)]
+    Bill(#[from] BillError),
+    /// The scanned code could not be read or has no product (the caller's lookup, answered
+    /// only when the `scan_id` is new).
+    #[error(transparent)]
+    Item(#[from] CatalogueError),
+    /// The writer is not running (it stopped at shutdown).
+    #[error("the bill writer is not running")]
+    NotRunning,
+    /// The batch's commit failed: nothing of it was saved (`scan` or `bill`).
+    #[error("the {0} was not saved: try again")]
+    NotSaved(&'static str),
+    /// No bill has this id.
+    #[error("bill `{0}` not found")]
+    UnknownBill(i64),
+    /// The bill's total does not fit the money type.
+    #[error("bill sum overflow")]
+    Overflow,
+    /// A stored bill's log cannot be replayed.
+    #[error("a stored bill cannot be read: {0}")]
+    Corrupt(anyhow::Error),
+    /// The database failed.
+    #[error(transparent)]
+    Db(#[from] sqlx::Error),
+}
+
+type Reply<T> = oneshot::Sender<Result<T, WriterError>>;
 
 /// What the writer can be asked.
 #[derive(Debug)]
@@ -90,7 +120,7 @@ pub enum Cmd {
         /// Idempotency key.
         scan_id: ScanId,
         /// The resolved code and its product, or why not.
-        item: Result<(Resolution, Arc<Product>), ApiError>,
+        item: Result<(Resolution, Arc<Product>), CatalogueError>,
         /// Units (per-unit products only).
         quantity: Option<u32>,
         /// Where the answer goes.
@@ -103,7 +133,7 @@ pub enum Cmd {
         /// Idempotency key.
         scan_id: ScanId,
         /// The resolved code, or why not.
-        item: Result<Resolution, ApiError>,
+        item: Result<Resolution, CatalogueError>,
         /// Where the answer goes.
         reply: Reply<ScanAnswer>,
     },
@@ -150,7 +180,7 @@ impl Cmd {
         }
     }
 
-    /// Answers 503 without doing anything.
+    /// Answers [`WriterError::NotRunning`] without doing anything.
     fn refuse(self) {
         match self {
             Cmd::Scan { reply, .. } | Cmd::Void { reply, .. } => {
@@ -175,8 +205,8 @@ pub struct Bills {
     tx: mpsc::Sender<Cmd>,
 }
 
-fn gone() -> ApiError {
-    ApiError::Unavailable("the bill writer is not running".into())
+fn gone() -> WriterError {
+    WriterError::NotRunning
 }
 
 impl Bills {
@@ -223,7 +253,7 @@ impl Bills {
         Ok(Self { tx })
     }
 
-    async fn ask<T>(&self, make: impl FnOnce(Reply<T>) -> Cmd) -> Result<T, ApiError> {
+    async fn ask<T>(&self, make: impl FnOnce(Reply<T>) -> Cmd) -> Result<T, WriterError> {
         let (reply, rx) = oneshot::channel();
         self.tx.send(make(reply)).await.map_err(|_| gone())?;
         rx.await.map_err(|_| gone())?
@@ -234,9 +264,9 @@ impl Bills {
         &self,
         trolley: i64,
         scan_id: ScanId,
-        item: Result<(Resolution, Arc<Product>), ApiError>,
+        item: Result<(Resolution, Arc<Product>), CatalogueError>,
         quantity: Option<u32>,
-    ) -> Result<ScanAnswer, ApiError> {
+    ) -> Result<ScanAnswer, WriterError> {
         self.ask(|reply| Cmd::Scan {
             trolley,
             scan_id,
@@ -252,8 +282,8 @@ impl Bills {
         &self,
         trolley: i64,
         scan_id: ScanId,
-        item: Result<Resolution, ApiError>,
-    ) -> Result<ScanAnswer, ApiError> {
+        item: Result<Resolution, CatalogueError>,
+    ) -> Result<ScanAnswer, WriterError> {
         self.ask(|reply| Cmd::Void {
             trolley,
             scan_id,
@@ -264,7 +294,7 @@ impl Bills {
     }
 
     /// Freezes the bill.
-    pub async fn checkout(&self, trolley: i64) -> Result<BillAnswer, ApiError> {
+    pub async fn checkout(&self, trolley: i64) -> Result<BillAnswer, WriterError> {
         self.ask(|reply| Cmd::Checkout { trolley, reply }).await
     }
 
@@ -273,7 +303,7 @@ impl Bills {
         &self,
         trolley: i64,
         event: BillEvent,
-    ) -> Result<(Outcome, BillAnswer), ApiError> {
+    ) -> Result<(Outcome, BillAnswer), WriterError> {
         self.ask(|reply| Cmd::Event {
             trolley,
             event,
@@ -283,7 +313,7 @@ impl Bills {
     }
 
     /// The trolley's current bill.
-    pub async fn get(&self, trolley: i64) -> Result<BillAnswer, ApiError> {
+    pub async fn get(&self, trolley: i64) -> Result<BillAnswer, WriterError> {
         self.ask(|reply| Cmd::Get { trolley, reply }).await
     }
 
@@ -298,14 +328,12 @@ impl Bills {
 
 /// A bill by id as the database has it, also a paid (retired) one: the receipt. The writer
 /// answers only after its commit, so this never lags an acknowledged change.
-pub async fn stored(db: &Db, id: i64) -> Result<BillAnswer, ApiError> {
+pub async fn stored(db: &Db, id: i64) -> Result<BillAnswer, WriterError> {
     let (row, events) = db::bills::by_id(db, id)
         .await?
-        .ok_or_else(|| ApiError::not_found("bill", id))?;
-    let bill = replay(&row, &events)?;
-    let view = bill
-        .view()
-        .map_err(|_| ApiError::Internal(anyhow::anyhow!("bill sum overflow")))?;
+        .ok_or(WriterError::UnknownBill(id))?;
+    let bill = replay(&row, &events).map_err(WriterError::Corrupt)?;
+    let view = bill.view().map_err(|_| WriterError::Overflow)?;
     Ok(BillAnswer {
         id: Some(row.id),
         trolley: row.trolley,
@@ -336,11 +364,11 @@ struct Live {
 
 /// An answer waiting for its batch to commit.
 enum Pending {
-    Scan(Reply<ScanAnswer>, Result<ScanAnswer, ApiError>),
-    Bill(Reply<BillAnswer>, Result<BillAnswer, ApiError>),
+    Scan(Reply<ScanAnswer>, Result<ScanAnswer, WriterError>),
+    Bill(Reply<BillAnswer>, Result<BillAnswer, WriterError>),
     Event(
         Reply<(Outcome, BillAnswer)>,
-        Result<(Outcome, BillAnswer), ApiError>,
+        Result<(Outcome, BillAnswer), WriterError>,
     ),
 }
 
@@ -353,17 +381,10 @@ struct Writer {
     batch_max: usize,
     stats: Arc<ScanStats>,
     /// Trolleys whose bill could not be reloaded after a failed commit: reloaded before their
-    /// next command, which is refused (503) while that still fails.
+    /// next command, which is refused ([`WriterError::NotRunning`]) while that still fails.
     stale: HashSet<i64>,
     /// Committed bill changes are published here.
     events: EventHub,
-}
-
-fn bill_error(e: BillError) -> ApiError {
-    match e.kind() {
-        BillErrorKind::Conflict => ApiError::Conflict(e.to_string()),
-        BillErrorKind::Invalid => ApiError::Invalid(e.to_string()),
-    }
 }
 
 fn event_kind(e: &BillEvent) -> (&'static str, Option<String>) {
@@ -508,12 +529,12 @@ impl Writer {
         Ok((applied.outcome, false))
     }
 
-    fn answer_bill(&self, trolley: i64) -> Result<BillAnswer, ApiError> {
+    fn answer_bill(&self, trolley: i64) -> Result<BillAnswer, WriterError> {
         let (id, view) = match self.live.get(&trolley) {
             Some(l) => (l.id, l.bill.view()),
             None => (None, Bill::new(self.currency).view()),
         };
-        let view = view.map_err(|_| ApiError::Internal(anyhow::anyhow!("bill sum overflow")))?;
+        let view = view.map_err(|_| WriterError::Overflow)?;
         Ok(BillAnswer { id, trolley, view })
     }
 
@@ -546,13 +567,13 @@ impl Writer {
                 let result = match item {
                     Err(e) => match self.retry_answer(trolley, &scan_id) {
                         Some(a) => Ok((a, true)),
-                        None => Err(e),
+                        None => Err(e.into()),
                     },
                     Ok(resolution) => {
                         let event = BillEvent::Void(Void::new(scan_id.clone(), &resolution));
                         self.apply(trolley, event, batch)
                             .map(|(o, dup)| (ScanAnswer::new(scan_id, o), dup))
-                            .map_err(bill_error)
+                            .map_err(WriterError::from)
                     }
                 };
                 match &result {
@@ -567,7 +588,7 @@ impl Writer {
             Cmd::Checkout { trolley, reply } => {
                 let result = self
                     .apply(trolley, BillEvent::Submit, batch)
-                    .map_err(bill_error)
+                    .map_err(WriterError::from)
                     .and_then(|_| self.answer_bill(trolley));
                 if result.is_err() {
                     stats.refused.fetch_add(1, Relaxed);
@@ -586,7 +607,7 @@ impl Writer {
                 let paid = matches!(event, BillEvent::Paid { .. });
                 let result = self
                     .apply(trolley, event, batch)
-                    .map_err(bill_error)
+                    .map_err(WriterError::from)
                     .and_then(|(outcome, _)| Ok((outcome, self.answer_bill(trolley)?)));
                 if result.is_err() {
                     stats.refused.fetch_add(1, Relaxed);
@@ -622,10 +643,10 @@ impl Writer {
         &mut self,
         trolley: i64,
         scan_id: ScanId,
-        item: Result<(Resolution, Arc<Product>), ApiError>,
+        item: Result<(Resolution, Arc<Product>), CatalogueError>,
         quantity: Option<u32>,
         batch: &mut Batch,
-    ) -> Result<(ScanAnswer, bool), ApiError> {
+    ) -> Result<(ScanAnswer, bool), WriterError> {
         let (resolution, product) = match item {
             Ok(found) => found,
             // A retry whose product has gone since still gets its first answer.
@@ -633,7 +654,7 @@ impl Writer {
                 return self
                     .retry_answer(trolley, &scan_id)
                     .map(|a| (a, true))
-                    .ok_or(e);
+                    .ok_or(e.into());
             }
         };
         let scan = match Scan::new(scan_id.clone(), &resolution, &product, quantity) {
@@ -642,12 +663,12 @@ impl Writer {
                 return self
                     .retry_answer(trolley, &scan_id)
                     .map(|a| (a, true))
-                    .ok_or_else(|| bill_error(e));
+                    .ok_or(e.into());
             }
         };
         self.apply(trolley, BillEvent::Scan(scan), batch)
             .map(|(o, dup)| (ScanAnswer::new(scan_id, o), dup))
-            .map_err(bill_error)
+            .map_err(WriterError::from)
     }
 
     async fn commit(&mut self, batch: Batch) {
@@ -671,19 +692,13 @@ impl Writer {
                 for p in pending {
                     match p {
                         Pending::Scan(reply, _) => {
-                            let _ = reply.send(Err(ApiError::Unavailable(
-                                "the scan was not saved: try again".into(),
-                            )));
+                            let _ = reply.send(Err(WriterError::NotSaved("scan")));
                         }
                         Pending::Bill(reply, _) => {
-                            let _ = reply.send(Err(ApiError::Unavailable(
-                                "the bill was not saved: try again".into(),
-                            )));
+                            let _ = reply.send(Err(WriterError::NotSaved("bill")));
                         }
                         Pending::Event(reply, _) => {
-                            let _ = reply.send(Err(ApiError::Unavailable(
-                                "the bill was not saved: try again".into(),
-                            )));
+                            let _ = reply.send(Err(WriterError::NotSaved("bill")));
                         }
                     }
                 }

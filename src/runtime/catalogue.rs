@@ -12,15 +12,45 @@ use serde::Serialize;
 use tokio::sync::Mutex;
 
 use crate::db::{self, Db};
-use crate::domain::gtin::{
-    CodeError, CodeErrorKind, Gtin, Item, LabelLayouts, Resolution, resolve,
-};
+use crate::domain::gtin::{CodeError, Gtin, Item, LabelLayouts, Resolution, resolve};
 use crate::domain::money::{Minor, weighed_price};
 use crate::domain::product::{Pricing, Product};
-use crate::error::ApiError;
 
 /// Longest code accepted before any parsing (a GTIN-14 plus generous whitespace).
 pub const MAX_CODE_CHARS: usize = 32;
+
+/// Why the catalogue refused: a code that is no product code, a product it does not have or
+/// may not sell as scanned, or a failed write. The messages are short enough for a scanner.
+#[derive(Debug, thiserror::Error)]
+pub enum CatalogueError {
+    /// More than [`MAX_CODE_CHARS`] characters, refused before any parsing.
+    #[error("code too long: at most {MAX_CODE_CHARS} characters")]
+    CodeTooLong,
+    /// Malformed, a failed check digit, or not a product code (a coupon, a shelf label).
+    #[error(transparent)]
+    Code(#[from] CodeError),
+    /// No product has this GTIN.
+    #[error("product `{0}` not found")]
+    UnknownProduct(Gtin),
+    /// The product is taken off sale.
+    #[error("{0} is not on sale: ask staff")]
+    NotOnSale(String),
+    /// A weighed product scanned by its bare code.
+    #[error("{0} is sold by weight: weigh it and scan the scale's label")]
+    SoldByWeight(String),
+    /// A scale label showing 0 g.
+    #[error("the label shows a weight of 0 g: weigh the item again")]
+    ZeroWeight,
+    /// Weight × price per kg does not fit the money type.
+    #[error("weighed price out of range")]
+    PriceOutOfRange,
+    /// A weight label on a product sold per piece.
+    #[error("{0} is sold per piece, not by weight: ask staff")]
+    SoldPerPiece(String),
+    /// The database refused or failed the write.
+    #[error(transparent)]
+    Db(#[from] sqlx::Error),
+}
 
 /// A code resolved to a product with the price a scan would charge for one unit.
 #[derive(Debug, Clone, Serialize)]
@@ -99,7 +129,7 @@ impl Catalogue {
     }
 
     /// Creates or replaces a product; `true` when it is new.
-    pub async fn put(&self, db: &Db, product: Product) -> Result<bool, ApiError> {
+    pub async fn put(&self, db: &Db, product: Product) -> Result<bool, CatalogueError> {
         let _order = self.writer.lock().await;
         db::products::upsert_all(db, std::slice::from_ref(&product), db::now_ms()).await?;
         let old = self
@@ -111,7 +141,7 @@ impl Catalogue {
     }
 
     /// Creates or replaces many products in one transaction: all or none.
-    pub async fn put_all(&self, db: &Db, products: Vec<Product>) -> Result<usize, ApiError> {
+    pub async fn put_all(&self, db: &Db, products: Vec<Product>) -> Result<usize, CatalogueError> {
         let _order = self.writer.lock().await;
         db::products::upsert_all(db, &products, db::now_ms()).await?;
         let n = products.len();
@@ -122,11 +152,11 @@ impl Catalogue {
         Ok(n)
     }
 
-    /// Deletes a product (404 when there is none).
-    pub async fn delete(&self, db: &Db, gtin: &Gtin) -> Result<(), ApiError> {
+    /// Deletes a product ([`CatalogueError::UnknownProduct`] when there is none).
+    pub async fn delete(&self, db: &Db, gtin: &Gtin) -> Result<(), CatalogueError> {
         let _order = self.writer.lock().await;
         if !db::products::delete(db, gtin).await? {
-            return Err(ApiError::not_found("product", gtin));
+            return Err(CatalogueError::UnknownProduct(*gtin));
         }
         self.products
             .write()
@@ -135,50 +165,48 @@ impl Catalogue {
         Ok(())
     }
 
-    /// Resolves what a scanner read to a product that may be sold, with its price.
-    ///
-    /// 422 for malformed codes, failed check digits and non-product codes (coupons, shelf
-    /// labels) and for labels that do not fit the product; 404 for unknown products.
-    pub fn resolve(&self, code: &str) -> Result<Resolved, ApiError> {
+    /// Reads `code` as the store's scanners do: its length, then the GTIN or in-store label
+    /// (no catalogue lookup).
+    pub fn read(&self, code: &str) -> Result<Resolution, CatalogueError> {
         if code.chars().count() > MAX_CODE_CHARS {
-            return Err(ApiError::Invalid(format!(
-                "code too long: at most {MAX_CODE_CHARS} characters"
-            )));
+            return Err(CatalogueError::CodeTooLong);
         }
-        let resolution = resolve(code, &self.layouts).map_err(code_error)?;
+        Ok(resolve(code, &self.layouts)?)
+    }
+
+    /// Reads `code` ([`Catalogue::read`]) and finds its product, whatever its state.
+    pub fn find(&self, code: &str) -> Result<(Resolution, Arc<Product>), CatalogueError> {
+        let resolution = self.read(code)?;
         let gtin = resolution.item.gtin();
         let product = self
             .get(&gtin)
-            .ok_or_else(|| ApiError::not_found("product", gtin))?;
+            .ok_or(CatalogueError::UnknownProduct(gtin))?;
+        Ok((resolution, product))
+    }
+
+    /// Resolves what a scanner read to a product that may be sold, with its price.
+    ///
+    /// Refuses malformed codes, failed check digits and non-product codes (coupons, shelf
+    /// labels), unknown products, and labels that do not fit the product.
+    pub fn resolve(&self, code: &str) -> Result<Resolved, CatalogueError> {
+        let (resolution, product) = self.find(code)?;
         if !product.active {
-            return Err(ApiError::Invalid(format!(
-                "{} is not on sale: ask staff",
-                product.name
-            )));
+            return Err(CatalogueError::NotOnSale(product.name.clone()));
         }
         let line_total_minor = match (resolution.item, product.pricing) {
             (Item::Product { .. }, Pricing::Unit(p)) => p,
             (Item::Product { .. }, Pricing::PerKg(_)) => {
-                return Err(ApiError::Invalid(format!(
-                    "{} is sold by weight: weigh it and scan the scale's label",
-                    product.name
-                )));
+                return Err(CatalogueError::SoldByWeight(product.name.clone()));
             }
             (Item::PriceEmbedded { price_minor, .. }, _) => price_minor,
             (Item::WeightEmbedded { weight_g: 0, .. }, _) => {
-                return Err(ApiError::Invalid(
-                    "the label shows a weight of 0 g: weigh the item again".into(),
-                ));
+                return Err(CatalogueError::ZeroWeight);
             }
             (Item::WeightEmbedded { weight_g, .. }, Pricing::PerKg(per_kg)) => {
-                weighed_price(weight_g, per_kg)
-                    .map_err(|_| ApiError::Invalid("weighed price out of range".into()))?
+                weighed_price(weight_g, per_kg).map_err(|_| CatalogueError::PriceOutOfRange)?
             }
             (Item::WeightEmbedded { .. }, Pricing::Unit(_)) => {
-                return Err(ApiError::Invalid(format!(
-                    "{} is sold per piece, not by weight: ask staff",
-                    product.name
-                )));
+                return Err(CatalogueError::SoldPerPiece(product.name.clone()));
             }
         };
         Ok(Resolved {
@@ -186,14 +214,5 @@ impl Catalogue {
             product: (*product).clone(),
             line_total_minor,
         })
-    }
-}
-
-/// Maps a code error to its 422 with the message a scanner screen shows.
-pub fn code_error(e: CodeError) -> ApiError {
-    match e.kind() {
-        CodeErrorKind::Malformed | CodeErrorKind::BadCheckDigit | CodeErrorKind::NotAProduct => {
-            ApiError::Invalid(e.to_string())
-        }
     }
 }

@@ -15,8 +15,36 @@ use sha2::{Digest, Sha256};
 
 use super::guards::AuthGuards;
 use crate::db::{self, Db, devices::DeviceRow};
-use crate::error::ApiError;
 use tokio_util::sync::CancellationToken;
+
+/// Why a device or trolley change was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum DeviceError {
+    /// A trolley number outside 1 to 2³² − 1.
+    #[error("a trolley number is an integer from 1 to 4294967295")]
+    BadTrolleyNumber,
+    /// The trolley number is taken.
+    #[error("trolley {0} already exists")]
+    TrolleyExists(i64),
+    /// A scanner or trolley device without its trolley.
+    #[error("a {} device needs a trolley", .0.as_str())]
+    NeedsTrolley(Role),
+    /// An admin or cashier device given a trolley.
+    #[error("a {} device is not bound to a trolley", .0.as_str())]
+    NotBound(Role),
+    /// No trolley has this number.
+    #[error("trolley `{0}` not found")]
+    UnknownTrolley(i64),
+    /// No active device has this id.
+    #[error("device `{0}` not found")]
+    UnknownDevice(i64),
+    /// The stored row names a role this server does not know.
+    #[error("device {0} has a bad role in the database")]
+    BadStoredRole(i64),
+    /// The database refused or failed the write.
+    #[error(transparent)]
+    Db(#[from] sqlx::Error),
+}
 
 /// What a device may do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -183,21 +211,23 @@ impl Devices {
             .collect()
     }
 
-    /// Adds trolley `n` (409 when it exists).
-    pub async fn add_trolley(&self, db: &Db, n: i64) -> Result<(), ApiError> {
+    /// Adds trolley `n` ([`DeviceError::TrolleyExists`] when it exists, also when another
+    /// request stored it first).
+    pub async fn add_trolley(&self, db: &Db, n: i64) -> Result<(), DeviceError> {
         if n <= 0 || u32::try_from(n).is_err() {
-            return Err(ApiError::Invalid(
-                "a trolley number is an integer from 1 to 4294967295".into(),
-            ));
+            return Err(DeviceError::BadTrolleyNumber);
         }
         if self.trolley_exists(n) {
-            return Err(ApiError::Conflict(format!("trolley {n} already exists")));
+            return Err(DeviceError::TrolleyExists(n));
         }
         db::stores::insert_trolley(db, n, db::now_ms())
             .await
-            .map_err(|e| match ApiError::from(e) {
-                ApiError::Conflict(_) => ApiError::Conflict(format!("trolley {n} already exists")),
-                other => other,
+            .map_err(|e| {
+                if db::is_conflict(&e) {
+                    DeviceError::TrolleyExists(n)
+                } else {
+                    e.into()
+                }
             })?;
         self.trolleys
             .write()
@@ -212,26 +242,16 @@ impl Devices {
         db: &Db,
         role: Role,
         trolley: Option<i64>,
-    ) -> Result<NewDevice, ApiError> {
+    ) -> Result<NewDevice, DeviceError> {
         match (role.needs_trolley(), trolley) {
-            (true, None) => {
-                return Err(ApiError::Invalid(format!(
-                    "a {} device needs a trolley",
-                    role.as_str()
-                )));
-            }
-            (false, Some(_)) => {
-                return Err(ApiError::Invalid(format!(
-                    "a {} device is not bound to a trolley",
-                    role.as_str()
-                )));
-            }
+            (true, None) => return Err(DeviceError::NeedsTrolley(role)),
+            (false, Some(_)) => return Err(DeviceError::NotBound(role)),
             _ => {}
         }
         if let Some(n) = trolley
             && !self.trolley_exists(n)
         {
-            return Err(ApiError::not_found("trolley", n));
+            return Err(DeviceError::UnknownTrolley(n));
         }
         let token = new_token();
         let hash = token_hash(&token);
@@ -264,9 +284,9 @@ impl Devices {
     }
 
     /// Revokes device `id`: its token stops working at once.
-    pub async fn revoke(&self, db: &Db, id: i64) -> Result<(), ApiError> {
+    pub async fn revoke(&self, db: &Db, id: i64) -> Result<(), DeviceError> {
         if !db::devices::revoke(db, id, db::now_ms()).await? {
-            return Err(ApiError::not_found("device", id));
+            return Err(DeviceError::UnknownDevice(id));
         }
         self.tokens
             .write()
@@ -278,17 +298,13 @@ impl Devices {
 
     /// Gives device `id` a fresh token: the old one stops working at once (and its guards
     /// fire); the new one is returned once and only its hash kept.
-    pub async fn rotate(&self, db: &Db, id: i64) -> Result<NewDevice, ApiError> {
+    pub async fn rotate(&self, db: &Db, id: i64) -> Result<NewDevice, DeviceError> {
         let token = new_token();
         let hash = token_hash(&token);
         let Some(row) = db::devices::rotate(db, id, &hex::encode(hash)).await? else {
-            return Err(ApiError::not_found("device", id));
+            return Err(DeviceError::UnknownDevice(id));
         };
-        let role = Role::parse(&row.role).ok_or_else(|| {
-            ApiError::Internal(anyhow::anyhow!(
-                "device {id} has a bad role in the database"
-            ))
-        })?;
+        let role = Role::parse(&row.role).ok_or(DeviceError::BadStoredRole(id))?;
         {
             let mut map = self.tokens.write().unwrap_or_else(|e| e.into_inner());
             map.retain(|_, p| p.device_id != id);

@@ -2,7 +2,7 @@
 //! its trolleys in step with the device registry, and follows new map versions.
 //!
 //! A database without the demo starts with no map, so the fleet may not exist yet: routes ask
-//! [`Live::fleet`], which answers 409 with what to do until an admin stores a map. A follower
+//! [`Live::fleet`], which answers [`LiveError::NoMap`] until an admin stores a map. A follower
 //! task watches [`StoreMapHandle`]: the first map starts the fleet, later versions go to
 //! [`Fleet::set_map`] (running trips switch at their next step).
 //!
@@ -36,15 +36,28 @@ use tokio_util::task::TaskTracker;
 use std::time::Duration;
 
 use crate::db::Db;
-use crate::db::trips::DbTripStore;
 use crate::domain::bill::BillEvent;
 use crate::domain::trip::TripPhase;
-use crate::error::ApiError;
 use crate::runtime::alerts::{self, Alerts};
 use crate::runtime::bills::Bills;
 use crate::runtime::devices::Devices;
 use crate::runtime::fleet::{Fleet, FleetConfig, FleetError, FleetEvent, Pose};
 use crate::runtime::map::{CurrentMap, StoreMapHandle};
+use crate::runtime::trips::DbTripStore;
+
+/// Why the living store refused.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    /// No store map has been stored yet, so there is no fleet.
+    #[error("the store has no map yet, so no trolley can drive")]
+    NoMap,
+    /// A trolley number the fleet cannot hold (it numbers trolleys with `u32`).
+    #[error("trolley number out of range")]
+    TrolleyOutOfRange(i64),
+    /// The fleet refused.
+    #[error(transparent)]
+    Fleet(#[from] FleetError),
+}
 
 /// The handle. Cheap to clone.
 #[derive(Clone)]
@@ -66,7 +79,8 @@ impl Live {
     /// Starts the fleet now if a map exists, else as soon as one is stored; then follows the
     /// map's new versions until `shutdown`. Trolleys are those `devices` knows; trips and
     /// queues are saved to and restored from `db`, and reconciled with `bills`. A trolley at
-    /// its till longer than `bill_long` raises a `bill_long` alert (see `runtime::alerts`).
+    /// its till longer than `bill_long` raises a `bill_long` alert, one at the pickup bay longer
+    /// than `pickup_long` a `pickup_long` alert (see `runtime::alerts`).
     #[allow(clippy::too_many_arguments)]
     pub async fn start(
         cfg: FleetConfig,
@@ -76,6 +90,7 @@ impl Live {
         bills: Bills,
         pose_save: Duration,
         bill_long: Duration,
+        pickup_long: Duration,
         shutdown: CancellationToken,
         tasks: TaskTracker,
     ) -> anyhow::Result<Self> {
@@ -90,7 +105,10 @@ impl Live {
             db,
             bills,
             pose_save,
-            bill_long,
+            limits: alerts::StayLimits {
+                bill_long,
+                pickup_long,
+            },
             alerts: live.alerts.clone(),
             shutdown: shutdown.clone(),
             tasks: tasks.clone(),
@@ -136,14 +154,9 @@ impl Live {
         }
     }
 
-    /// The running fleet, or 409 while the store has no map.
-    pub fn fleet(&self) -> Result<&Fleet, ApiError> {
-        self.fleet.get().ok_or_else(|| {
-            ApiError::Conflict(
-                "the store has no map yet, so no trolley can drive: an admin must PUT /api/v1/map first"
-                    .into(),
-            )
-        })
+    /// The running fleet, or [`LiveError::NoMap`] while the store has no map.
+    pub fn fleet(&self) -> Result<&Fleet, LiveError> {
+        self.fleet.get().ok_or(LiveError::NoMap)
     }
 
     /// The alerts active now (none before the fleet runs).
@@ -157,15 +170,14 @@ impl Live {
     }
 
     /// A trolley added to the registry joins the fleet (if it is running).
-    pub async fn add_trolley(&self, n: i64) -> Result<(), ApiError> {
+    pub async fn add_trolley(&self, n: i64) -> Result<(), LiveError> {
         let Some(fleet) = self.fleet.get() else {
             return Ok(());
         };
-        let n = u32::try_from(n)
-            .map_err(|_| ApiError::Invalid("trolley number out of range".into()))?;
+        let n = u32::try_from(n).map_err(|_| LiveError::TrolleyOutOfRange(n))?;
         match fleet.add_trolley(n, None).await {
             Ok(()) | Err(FleetError::DuplicateTrolley(_)) => Ok(()),
-            Err(e) => Err(fleet_error(e)),
+            Err(e) => Err(e.into()),
         }
     }
 }
@@ -176,7 +188,7 @@ struct Starter {
     db: Db,
     bills: Bills,
     pose_save: Duration,
-    bill_long: Duration,
+    limits: alerts::StayLimits,
     alerts: Alerts,
     shutdown: CancellationToken,
     tasks: TaskTracker,
@@ -203,8 +215,16 @@ impl Starter {
         for r in &records {
             known.insert(r.trolley, [r.pose.x, r.pose.y]);
         }
-        for n in self.devices.trolley_numbers() {
-            let Ok(n) = u32::try_from(n) else { continue };
+        // Trolleys with a saved pose first: one parked on a bay spot stands there before a
+        // trolley without a record is put on the first free spot of the bay.
+        let mut numbers: Vec<u32> = self
+            .devices
+            .trolley_numbers()
+            .into_iter()
+            .filter_map(|n| u32::try_from(n).ok())
+            .collect();
+        numbers.sort_by_key(|n| (!known.contains_key(n), *n));
+        for n in numbers {
             fleet
                 .add_trolley(n, known.get(&n).copied())
                 .await
@@ -232,7 +252,7 @@ impl Starter {
         self.tasks.spawn(alerts::watch(
             fleet.clone(),
             self.alerts.clone(),
-            self.bill_long,
+            self.limits,
             self.shutdown.clone(),
         ));
         self.tasks.spawn(bills_follow(
@@ -264,10 +284,10 @@ async fn reconcile(fleet: &Fleet, db: &Db, bills: &Bills) -> anyhow::Result<()> 
         let Some(v) = snap.trolleys.iter().find(|t| t.number == n) else {
             continue;
         };
-        let free = matches!(
-            v.phase.phase,
-            None | Some(TripPhase::Shopping | TripPhase::Released)
-        );
+        let free = v
+            .phase
+            .phase
+            .is_none_or(|p| p == TripPhase::Shopping || p.is_over());
         match state.as_str() {
             "submitted" | "at_till" if free => {
                 let lines = bills.get(trolley).await.map_or(0, |b| b.view.lines.len());
@@ -369,24 +389,5 @@ async fn bills_follow(fleet: Fleet, bills: Bills, shutdown: CancellationToken) {
             Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {}
             Err(tokio::sync::broadcast::error::RecvError::Closed) => return,
         }
-    }
-}
-
-/// The HTTP meaning of a fleet refusal: unknown ids 404, illegal steps 409, bad maps 422.
-pub fn fleet_error(e: FleetError) -> ApiError {
-    use crate::domain::till_queue::QueueError;
-    match e {
-        FleetError::UnknownTrolley(n) => ApiError::not_found("trolley", n),
-        FleetError::Queue(QueueError::UnknownTill(t)) => ApiError::not_found("till", t),
-        FleetError::Map(m) => ApiError::Invalid(m.to_string()),
-        FleetError::TillsChanged(s) => {
-            ApiError::Invalid(format!("the new map changes the tills: {s}"))
-        }
-        FleetError::BadPosition => ApiError::Invalid("position is not a finite point".into()),
-        FleetError::Closed => ApiError::Unavailable("the store is shutting down".into()),
-        e @ (FleetError::DuplicateTrolley(_)
-        | FleetError::Trip(_)
-        | FleetError::Queue(_)
-        | FleetError::NobodyAtTill(_)) => ApiError::Conflict(e.to_string()),
     }
 }

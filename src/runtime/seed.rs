@@ -18,7 +18,7 @@ pub const DEMO_TROLLEYS: i64 = 20;
 /// How many tills the demo store has.
 pub const DEMO_TILLS: i64 = 3;
 
-/// The shape of `demo-credentials.json` (documented in the README).
+/// The shape of `demo-credentials.json` (documented in docs/configuration.md).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Credentials {
     /// Where the server listens, e.g. `http://127.0.0.1:8080`.

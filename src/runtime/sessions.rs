@@ -20,9 +20,7 @@ use tokio_util::sync::CancellationToken;
 use super::devices::{Principal, Role, new_id, token_hash};
 use super::guards::AuthGuards;
 use super::limits::{FailureWindows, retry_after_secs};
-use crate::config::TrustConfig;
 use crate::db::{self, Db, cashiers::AccountRow};
-use crate::error::ApiError;
 
 /// Shortest password accepted [characters].
 pub const PASSWORD_MIN: usize = 12;
@@ -32,6 +30,59 @@ pub const PASSWORD_MAX: usize = 256;
 pub const SESSION_PREFIX: &str = "tws_";
 
 type Hash = [u8; 32];
+
+/// How long sessions last and how many failed logins are tolerated. Plain settings: `config`
+/// fills them from `TILLWAY_SESSION_TTL_MS` and `TILLWAY_LOGIN_*`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SessionConfig {
+    /// How long a new session lasts.
+    pub ttl: Duration,
+    /// Failed logins on one account per window before logins to it are refused.
+    pub failures_per_account: u32,
+    /// Failed logins from one client address per window before its logins are refused.
+    pub failures_per_address: u32,
+    /// The window of those counts.
+    pub window: Duration,
+}
+
+/// Why a login or an account change was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// A username outside the allowed characters or length.
+    #[error(
+        "a username is 1 to 64 letters, digits, '.', '_' or '-', starting with a letter or digit"
+    )]
+    BadUsername,
+    /// A password of this many characters, outside [`PASSWORD_MIN`]..=[`PASSWORD_MAX`].
+    #[error("a password has {PASSWORD_MIN} to {PASSWORD_MAX} characters, this one {0}")]
+    BadPassword(usize),
+    /// Too many failed logins `on` this account or address; nothing was checked.
+    #[error("too many failed logins {on}; try again in {retry_after_s} s")]
+    TooManyFailures {
+        /// `on this account` or `from this address`.
+        on: &'static str,
+        /// Whole seconds until the next attempt may be checked.
+        retry_after_s: u64,
+    },
+    /// The username is unknown or the password wrong (one answer for both).
+    #[error("wrong username or password")]
+    WrongLogin,
+    /// Another request created the same account meanwhile.
+    #[error("cashier `{0}` was created at the same time")]
+    CreatedConcurrently(String),
+    /// No cashier account has this username.
+    #[error("cashier `{0}` not found")]
+    UnknownCashier(String),
+    /// Hashing a password failed (argon2 or its salt).
+    #[error("password hashing failed: {0}")]
+    Hashing(String),
+    /// The blocking pool lost the hashing task.
+    #[error("the password check did not finish: {0}")]
+    Blocking(#[from] tokio::task::JoinError),
+    /// The database refused or failed.
+    #[error(transparent)]
+    Db(#[from] sqlx::Error),
+}
 
 /// A live session in the cache.
 #[derive(Debug, Clone)]
@@ -83,9 +134,9 @@ impl std::fmt::Debug for Sessions {
     }
 }
 
-/// 422 unless `username` is 1–64 of `A–Z a–z 0–9 . _ -`, starting with a letter or digit
-/// (so never `.` or `..`, which no URL path can carry).
-pub fn check_username(username: &str) -> Result<(), ApiError> {
+/// [`SessionError::BadUsername`] unless `username` is 1–64 of `A–Z a–z 0–9 . _ -`, starting
+/// with a letter or digit (so never `.` or `..`, which no URL path can carry).
+pub fn check_username(username: &str) -> Result<(), SessionError> {
     let ok = (1..=64).contains(&username.len())
         && username.as_bytes()[0].is_ascii_alphanumeric()
         && username
@@ -94,22 +145,17 @@ pub fn check_username(username: &str) -> Result<(), ApiError> {
     if ok {
         Ok(())
     } else {
-        Err(ApiError::Invalid(
-            "a username is 1 to 64 letters, digits, '.', '_' or '-', starting with a letter or digit"
-                .into(),
-        ))
+        Err(SessionError::BadUsername)
     }
 }
 
-/// 422 unless `password` has 12 to 256 characters.
-pub fn check_password(password: &str) -> Result<(), ApiError> {
+/// [`SessionError::BadPassword`] unless `password` has 12 to 256 characters.
+pub fn check_password(password: &str) -> Result<(), SessionError> {
     let n = password.chars().count();
     if (PASSWORD_MIN..=PASSWORD_MAX).contains(&n) {
         Ok(())
     } else {
-        Err(ApiError::Invalid(format!(
-            "a password has {PASSWORD_MIN} to {PASSWORD_MAX} characters, this one {n}"
-        )))
+        Err(SessionError::BadPassword(n))
     }
 }
 
@@ -123,15 +169,15 @@ pub fn random_password() -> String {
 }
 
 /// The argon2id PHC string of `password` (blocking: call it on the blocking pool).
-fn hash_password_blocking(password: &str) -> Result<String, ApiError> {
+fn hash_password_blocking(password: &str) -> Result<String, SessionError> {
     let mut salt = [0u8; 16];
     rand::rng().fill_bytes(&mut salt);
-    let salt = SaltString::encode_b64(&salt)
-        .map_err(|e| ApiError::Internal(anyhow::anyhow!("salt: {e}")))?;
+    let salt =
+        SaltString::encode_b64(&salt).map_err(|e| SessionError::Hashing(format!("salt: {e}")))?;
     Argon2::default()
         .hash_password(password.as_bytes(), &salt)
         .map(|h| h.to_string())
-        .map_err(|e| ApiError::Internal(anyhow::anyhow!("argon2: {e}")))
+        .map_err(|e| SessionError::Hashing(format!("argon2: {e}")))
 }
 
 fn verify_blocking(password: &str, phc: &str) -> bool {
@@ -142,16 +188,12 @@ fn verify_blocking(password: &str, phc: &str) -> bool {
     })
 }
 
-async fn hash_password(password: String) -> Result<String, ApiError> {
-    tokio::task::spawn_blocking(move || hash_password_blocking(&password))
-        .await
-        .map_err(|e| ApiError::Internal(e.into()))?
+async fn hash_password(password: String) -> Result<String, SessionError> {
+    tokio::task::spawn_blocking(move || hash_password_blocking(&password)).await?
 }
 
-async fn verify(password: String, phc: String) -> Result<bool, ApiError> {
-    tokio::task::spawn_blocking(move || verify_blocking(&password, &phc))
-        .await
-        .map_err(|e| ApiError::Internal(e.into()))
+async fn verify(password: String, phc: String) -> Result<bool, SessionError> {
+    Ok(tokio::task::spawn_blocking(move || verify_blocking(&password, &phc)).await?)
 }
 
 fn new_secret() -> String {
@@ -160,18 +202,16 @@ fn new_secret() -> String {
     format!("{SESSION_PREFIX}{}", hex::encode(bytes))
 }
 
-fn too_many(wait: Duration, what: &str) -> ApiError {
-    let s = retry_after_secs(wait);
-    ApiError::Limited {
-        status: axum::http::StatusCode::TOO_MANY_REQUESTS,
-        detail: format!("too many failed logins {what}; try again in {s} s"),
-        retry_after_s: s,
+fn too_many(wait: Duration, on: &'static str) -> SessionError {
+    SessionError::TooManyFailures {
+        on,
+        retry_after_s: retry_after_secs(wait),
     }
 }
 
 impl Sessions {
     /// Loads the live sessions.
-    pub async fn load(db: &Db, cfg: &TrustConfig) -> anyhow::Result<Self> {
+    pub async fn load(db: &Db, cfg: SessionConfig) -> anyhow::Result<Self> {
         let now = db::now_ms();
         let mut live = HashMap::new();
         for r in db::cashiers::live_sessions(db, now).await? {
@@ -193,11 +233,11 @@ impl Sessions {
         let dummy_hash = hash_password(random_password()).await?;
         Ok(Self {
             inner: Arc::new(Inner {
-                ttl: cfg.session_ttl,
+                ttl: cfg.ttl,
                 live: RwLock::new(live),
                 guards: AuthGuards::default(),
-                per_account: FailureWindows::new(cfg.login_failures_per_account, cfg.login_window),
-                per_address: FailureWindows::new(cfg.login_failures_per_address, cfg.login_window),
+                per_account: FailureWindows::new(cfg.failures_per_account, cfg.window),
+                per_address: FailureWindows::new(cfg.failures_per_address, cfg.window),
                 dummy_hash,
             }),
         })
@@ -240,15 +280,15 @@ impl Sessions {
             .cloned()
     }
 
-    /// Logs in: 429 while the account or the address is locked, 401 for a wrong username or
-    /// password (the same answer for both).
+    /// Logs in: [`SessionError::TooManyFailures`] while the account or the address is locked,
+    /// [`SessionError::WrongLogin`] for a wrong username or password (the same for both).
     pub async fn login(
         &self,
         db: &Db,
         username: &str,
         password: &str,
         from: Option<IpAddr>,
-    ) -> Result<NewSession, ApiError> {
+    ) -> Result<NewSession, SessionError> {
         let i = &self.inner;
         if let Some(ip) = from {
             i.per_address
@@ -274,7 +314,7 @@ impl Sessions {
                 i.per_address.fail(&ip);
             }
             tracing::info!(login.username = username, client.ip = ?from, "failed login");
-            return Err(ApiError::Unauthorized);
+            return Err(SessionError::WrongLogin);
         };
         if let Some(ip) = from {
             i.per_address.clear(&ip);
@@ -306,7 +346,7 @@ impl Sessions {
     }
 
     /// Logs session `id` out: it stops working at once and its guards fire.
-    pub async fn logout(&self, db: &Db, id: i64) -> Result<(), ApiError> {
+    pub async fn logout(&self, db: &Db, id: i64) -> Result<(), SessionError> {
         db::cashiers::end_session(db, id, db::now_ms()).await?;
         self.forget(|s| s.id == id);
         Ok(())
@@ -319,7 +359,7 @@ impl Sessions {
         db: &Db,
         username: &str,
         password: &str,
-    ) -> Result<bool, ApiError> {
+    ) -> Result<bool, SessionError> {
         check_username(username)?;
         check_password(password)?;
         let phc = hash_password(password.to_owned()).await?;
@@ -336,26 +376,28 @@ impl Sessions {
                     username: username.to_owned(),
                     password_hash: phc,
                 };
-                db::cashiers::insert_account(db, &row, now).await.map_err(
-                    |e| match ApiError::from(e) {
-                        ApiError::Conflict(_) => ApiError::Conflict(format!(
-                            "cashier `{username}` was created at the same time"
-                        )),
-                        other => other,
-                    },
-                )?;
+                db::cashiers::insert_account(db, &row, now)
+                    .await
+                    .map_err(|e| {
+                        if db::is_conflict(&e) {
+                            SessionError::CreatedConcurrently(username.to_owned())
+                        } else {
+                            e.into()
+                        }
+                    })?;
                 Ok(true)
             }
         }
     }
 
-    /// Deletes account `username` and its sessions (404 when there is none).
-    pub async fn delete_account(&self, db: &Db, username: &str) -> Result<(), ApiError> {
+    /// Deletes account `username` and its sessions ([`SessionError::UnknownCashier`] when
+    /// there is none).
+    pub async fn delete_account(&self, db: &Db, username: &str) -> Result<(), SessionError> {
         let Some(a) = db::cashiers::by_username(db, username).await? else {
-            return Err(ApiError::not_found("cashier", username));
+            return Err(SessionError::UnknownCashier(username.to_owned()));
         };
         if !db::cashiers::delete_account(db, a.id).await? {
-            return Err(ApiError::not_found("cashier", username));
+            return Err(SessionError::UnknownCashier(username.to_owned()));
         }
         self.forget(|s| s.account == a.id);
         Ok(())

@@ -1,6 +1,7 @@
-//! What a scanner gun, a trolley button and a till do, as functions over [`AppState`]: the REST
-//! handlers call them, and so do the simulated shoppers and cashier ([`ServiceShop`],
-//! [`ServiceCashier`]), so the living demo runs exactly the code paths a real store does.
+//! What a scanner gun, a trolley button and a till do, as methods of [`Shop`] (the handles they
+//! reach, nothing more): the REST handlers call them, and so do the trolley's checkout button
+//! and the simulated shoppers and cashier ([`ServiceShop`], [`ServiceCashier`]), so the living
+//! demo runs exactly the code paths a real store does.
 //!
 //! # Checkout
 //! A press freezes the bill (durably) and then asks the fleet for a till. A press on a trolley
@@ -12,30 +13,183 @@
 //! choice and the freeze, the same 409 with a bill that would then be open: two states to retry
 //! from instead of one).
 //!
+//! # Collecting
+//! The customer takes the trolley at the pickup bay: its `collected` button or `POST
+//! /api/v1/trolleys/{n}/collect` (the same call, [`Shop::collect`]) releases the trip, and the
+//! fleet sends the trolley back to the trolley bay (`returning`, then `parked`). A repeat, or a
+//! collect racing another, finds the trip already over (`released`, `returning`, `parked`) and
+//! answers where the trolley is now, changing nothing; any other phase is refused. Rejected: an
+//! idempotency key as for scans (a press carries none, and "the trip is over" is the state a
+//! retry must find anyway).
+//!
 //! # Payments
 //! Idempotent on `payment_id`, also after the bill retired and after a restart: the `paid` log
 //! row carries the id in `bill_event.payment_id` (unique, migration 0005), looked up first. Then
 //! the trolley must be at this till; the bill goes `at_till` (a repeat is harmless) and `paid`
 //! in the bill writer (durable before the answer), and only then does the fleet let the trolley
 //! leave. A crash between the two is reconciled at start (`runtime::live`).
+//!
+//! The `paid` entry records who took the payment ([`Actor`]), and the same transaction that
+//! writes it takes the store's next receipt number (`db::bills::commit_batch`,
+//! `db::receipts`): a payment is committed with its number or not at all.
 
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::domain::bill::{BillEvent, ScanId};
-use crate::domain::gtin::{Resolution, resolve};
+use crate::db::Db;
+use crate::domain::actor::Actor;
+use crate::domain::bill::{BillError, BillEvent, ScanId};
 use crate::domain::money::Minor;
-use crate::domain::product::Product;
 use crate::domain::till_queue::{QueueError, TillId};
 use crate::domain::trip::TripPhase;
-use crate::error::ApiError;
-use crate::runtime::bills::{BillAnswer, ScanAnswer};
-use crate::runtime::catalogue::{MAX_CODE_CHARS, code_error};
+use crate::runtime::audit::Audits;
+use crate::runtime::bills::{BillAnswer, Bills, ScanAnswer, WriterError};
+use crate::runtime::catalogue::Catalogue;
+use crate::runtime::catalogue::CatalogueError;
+use crate::runtime::devices::Devices;
 use crate::runtime::fleet::sim::{CashierPort, ShopPort, SimError};
 use crate::runtime::fleet::{FleetError, PhaseInfo};
-use crate::runtime::live::fleet_error;
-use crate::state::AppState;
+use crate::runtime::live::{Live, LiveError};
+
+/// Why a scan, a void, a checkout or a payment was refused. Wraps the errors of the services
+/// it composes (the living store, the fleet, the bill writer, the database).
+#[derive(Debug, thiserror::Error)]
+pub enum ShopError {
+    /// The request's `scan_id` is not a valid idempotency key.
+    #[error(transparent)]
+    BadScanId(BillError),
+    /// A trolley number no trolley can have (beyond `u32`).
+    #[error("trolley `{0}` not found")]
+    UnknownTrolley(i64),
+    /// Checkout: no till is open. The bill stays submitted.
+    #[error("no till is open: the bill stays submitted; press checkout again once a till opens")]
+    NoOpenTill,
+    /// Checkout: the trolley's trip or the queues refuse it now. The bill stays submitted.
+    #[error("{0}: the bill stays submitted; press checkout again when the trolley is free")]
+    TrolleyBusy(FleetError),
+    /// Collect: the trolley is not waiting at the pickup bay (nor is its trip over already).
+    #[error(
+        "trolley {trolley} is {phase}: only a trolley waiting at the pickup bay (ready_for_pickup) can be collected"
+    )]
+    NotReadyForPickup {
+        /// The trolley.
+        trolley: u32,
+        /// Where its trip is (`free (no trip)` without one).
+        phase: String,
+    },
+    /// Payment: `payment_id` is not 1 to 64 printable ASCII characters.
+    #[error("payment_id must be 1 to 64 printable ASCII characters")]
+    BadPaymentId,
+    /// Payment: a negative amount.
+    #[error("amount_minor must not be negative")]
+    NegativeAmount,
+    /// Payment: cash handed over on a card payment.
+    #[error("tendered_minor is for cash payments only")]
+    TenderedByCard,
+    /// Payment: less cash handed over than the amount.
+    #[error("tendered_minor {tendered} is less than amount_minor {amount}")]
+    ShortTender {
+        /// Cash handed over [minor units].
+        tendered: i64,
+        /// The amount [minor units].
+        amount: i64,
+    },
+    /// Payment: no till has this id.
+    #[error("till `{0}` not found")]
+    UnknownTill(TillId),
+    /// Payment: the trolley named in the payment does not exist.
+    #[error("trolley {0} does not exist")]
+    PaymentForUnknownTrolley(i64),
+    /// Payment: the fleet does not have the trolley.
+    #[error("trolley {0} is not in the store")]
+    NotInStore(u32),
+    /// Payment: the trolley is not at this till.
+    #[error("trolley {trolley} is not at till {till} (it is {phase})")]
+    NotAtTill {
+        /// The trolley.
+        trolley: u32,
+        /// The paying till.
+        till: TillId,
+        /// Where its trip is (`free` without one).
+        phase: String,
+    },
+    /// Payment: the amount is not the bill's total.
+    #[error("amount_minor {amount} is not the bill's total {total}")]
+    WrongAmount {
+        /// The amount paid [minor units].
+        amount: i64,
+        /// The bill's total [minor units].
+        total: i64,
+    },
+    /// Payment: the `payment_id` was used for another trolley or till.
+    #[error("payment_id `{payment_id}` was already used for trolley {trolley} at till {till}")]
+    PaymentIdUsed {
+        /// The idempotency key.
+        payment_id: String,
+        /// The trolley it paid for.
+        trolley: i64,
+        /// The till it was taken at.
+        till: TillId,
+    },
+    /// A stored payment row cannot be read back.
+    #[error("bill {bill}: {reason}")]
+    CorruptPayment {
+        /// The bill it belongs to.
+        bill: i64,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A committed payment was not found right after its commit.
+    #[error("payment {0} not found after its commit")]
+    LostPayment(String),
+    /// The living store refused (no map yet).
+    #[error(transparent)]
+    Live(#[from] LiveError),
+    /// The fleet refused.
+    #[error(transparent)]
+    Fleet(#[from] FleetError),
+    /// The bill writer refused or failed.
+    #[error(transparent)]
+    Bills(#[from] WriterError),
+    /// The database failed.
+    #[error(transparent)]
+    Db(#[from] sqlx::Error),
+}
+
+/// The handles a scan, a checkout and a payment use. Cheap to clone (every one is).
+#[derive(Debug, Clone)]
+pub struct Shop {
+    db: Db,
+    devices: Devices,
+    catalogue: Catalogue,
+    bills: Bills,
+    live: Live,
+    audits: Audits,
+}
+
+impl Shop {
+    /// Over the running services: payments are looked up in `db`, trolleys in `devices`,
+    /// codes in `catalogue`; bills change through `bills`, trips through `live`'s fleet, and
+    /// unknown-code scans are counted in `audits`.
+    pub fn new(
+        db: Db,
+        devices: Devices,
+        catalogue: Catalogue,
+        bills: Bills,
+        live: Live,
+        audits: Audits,
+    ) -> Self {
+        Self {
+            db,
+            devices,
+            catalogue,
+            bills,
+            live,
+            audits,
+        }
+    }
+}
 
 /// The checkout answer: the frozen bill and where the trolley is sent.
 #[derive(Debug, Clone, Serialize)]
@@ -62,6 +216,18 @@ pub struct TripAnswer {
     pub estimated_finish_ms: Option<u64>,
 }
 
+/// What a collect answers: where the trolley is now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct CollectAnswer {
+    /// The trolley.
+    pub trolley: u32,
+    /// Its phase now: `returning` (on its way to its bay spot), `released` (waiting for a free
+    /// spot), or on a repeat also `parked`.
+    pub phase: TripPhase,
+    /// Whether the trip was over before this call (a repeat: nothing changed).
+    pub already_collected: bool,
+}
+
 /// The trip of a trolley that already has a till.
 fn assigned(p: &PhaseInfo) -> Option<TripAnswer> {
     let has_till = matches!(
@@ -77,97 +243,107 @@ fn assigned(p: &PhaseInfo) -> Option<TripAnswer> {
     })
 }
 
-fn number(n: i64) -> Result<u32, ApiError> {
-    u32::try_from(n).map_err(|_| ApiError::not_found("trolley", n))
+fn number(n: i64) -> Result<u32, ShopError> {
+    u32::try_from(n).map_err(|_| ShopError::UnknownTrolley(n))
 }
 
-/// Checkout pressed on trolley `n` (see the module doc).
-pub async fn checkout(st: &AppState, n: i64) -> Result<CheckoutAnswer, ApiError> {
-    let fleet = st.live.fleet()?;
-    let number = number(n)?;
-    let view = fleet.trolley(number).await.map_err(fleet_error)?;
-    if let Some(trip) = assigned(&view.phase) {
-        let bill = st.bills.get(n).await?;
-        return Ok(CheckoutAnswer { bill, trip });
-    }
-    let bill = st.bills.checkout(n).await?;
-    let lines = u32::try_from(bill.view.lines.len()).unwrap_or(u32::MAX);
-    match fleet.checkout(number, lines).await {
-        Ok(a) => Ok(CheckoutAnswer {
-            bill,
-            trip: TripAnswer {
-                till: a.till,
-                queue_position: a.queue_position,
-                estimated_wait_ms: Some(a.estimated_wait_ms),
-                estimated_finish_ms: Some(a.estimated_finish_ms),
-            },
-        }),
-        Err(refused) => {
-            // A concurrent press may have queued it meanwhile.
-            let view = fleet.trolley(number).await.map_err(fleet_error)?;
-            if let Some(trip) = assigned(&view.phase) {
-                return Ok(CheckoutAnswer { bill, trip });
+fn scan_id(s: String) -> Result<ScanId, ShopError> {
+    ScanId::new(s).map_err(ShopError::BadScanId)
+}
+
+impl Shop {
+    /// Checkout pressed on trolley `n` (see the module doc).
+    pub async fn checkout(&self, n: i64) -> Result<CheckoutAnswer, ShopError> {
+        let fleet = self.live.fleet()?;
+        let number = number(n)?;
+        let view = fleet.trolley(number).await?;
+        if let Some(trip) = assigned(&view.phase) {
+            let bill = self.bills.get(n).await?;
+            return Ok(CheckoutAnswer { bill, trip });
+        }
+        let bill = self.bills.checkout(n).await?;
+        let lines = u32::try_from(bill.view.lines.len()).unwrap_or(u32::MAX);
+        match fleet.checkout(number, lines).await {
+            Ok(a) => Ok(CheckoutAnswer {
+                bill,
+                trip: TripAnswer {
+                    till: a.till,
+                    queue_position: a.queue_position,
+                    estimated_wait_ms: Some(a.estimated_wait_ms),
+                    estimated_finish_ms: Some(a.estimated_finish_ms),
+                },
+            }),
+            Err(refused) => {
+                // A concurrent press may have queued it meanwhile.
+                let view = fleet.trolley(number).await?;
+                if let Some(trip) = assigned(&view.phase) {
+                    return Ok(CheckoutAnswer { bill, trip });
+                }
+                Err(match refused {
+                    FleetError::Queue(QueueError::NoOpenTill) => ShopError::NoOpenTill,
+                    e @ (FleetError::Trip(_) | FleetError::Queue(_)) => ShopError::TrolleyBusy(e),
+                    e => e.into(),
+                })
             }
-            Err(match refused {
-                FleetError::Queue(QueueError::NoOpenTill) => ApiError::Conflict(
-                    "no till is open: the bill stays submitted; press checkout again once a till opens"
-                        .into(),
-                ),
-                e @ (FleetError::Trip(_) | FleetError::Queue(_)) => ApiError::Conflict(format!(
-                    "{e}: the bill stays submitted; press checkout again when the trolley is free"
-                )),
-                e => fleet_error(e),
-            })
         }
     }
-}
 
-fn scan_id(s: String) -> Result<ScanId, ApiError> {
-    ScanId::new(s).map_err(|e| ApiError::Invalid(e.to_string()))
-}
-
-fn read_code(st: &AppState, code: &str) -> Result<Resolution, ApiError> {
-    if code.chars().count() > MAX_CODE_CHARS {
-        return Err(ApiError::Invalid(format!(
-            "code too long: at most {MAX_CODE_CHARS} characters"
-        )));
+    /// The customer collects trolley `n` at the pickup bay (see the module doc).
+    pub async fn collect(&self, n: i64) -> Result<CollectAnswer, ShopError> {
+        let fleet = self.live.fleet()?;
+        let number = number(n)?;
+        let over = |phase: Option<TripPhase>, already_collected| {
+            phase.filter(|p| p.is_over()).map(|phase| CollectAnswer {
+                trolley: number,
+                phase,
+                already_collected,
+            })
+        };
+        let refused = |phase: Option<TripPhase>| ShopError::NotReadyForPickup {
+            trolley: number,
+            phase: phase.map_or("free (no trip)".to_owned(), |p| p.to_string()),
+        };
+        let before = fleet.trolley(number).await?.phase.phase;
+        if let Some(a) = over(before, true) {
+            return Ok(a);
+        }
+        if before != Some(TripPhase::ReadyForPickup) {
+            return Err(refused(before));
+        }
+        let taken = fleet.taken(number).await;
+        let now = fleet.trolley(number).await?.phase.phase;
+        match taken {
+            Ok(()) => over(now, false).ok_or_else(|| refused(now)),
+            // A concurrent collect released it first.
+            Err(FleetError::Trip(_)) => over(now, true).ok_or_else(|| refused(now)),
+            Err(e) => Err(e.into()),
+        }
     }
-    resolve(code, st.catalogue.layouts()).map_err(code_error)
-}
 
-fn find(st: &AppState, code: &str) -> Result<(Resolution, Arc<Product>), ApiError> {
-    let r = read_code(st, code)?;
-    let gtin = r.item.gtin();
-    let p = st
-        .catalogue
-        .get(&gtin)
-        .ok_or_else(|| ApiError::not_found("product", gtin))?;
-    Ok((r, p))
-}
-
-/// A scanner scans `code` into trolley `n`'s bill.
-pub async fn scan(
-    st: &AppState,
-    n: i64,
-    id: String,
-    code: &str,
-    quantity: Option<u32>,
-) -> Result<ScanAnswer, ApiError> {
-    let id = scan_id(id)?;
-    let item = find(st, code);
-    let answer = st.bills.scan(n, id, item, quantity).await;
-    if let Err(ApiError::NotFound { .. }) = &answer {
-        // An unknown code: the till audit counts these (see runtime::audit).
-        st.audits.unknown_scan(n);
+    /// A scanner scans `code` into trolley `n`'s bill.
+    pub async fn scan(
+        &self,
+        n: i64,
+        id: String,
+        code: &str,
+        quantity: Option<u32>,
+    ) -> Result<ScanAnswer, ShopError> {
+        let id = scan_id(id)?;
+        let item = self.catalogue.find(code);
+        let answer = self.bills.scan(n, id, item, quantity).await;
+        if let Err(WriterError::Item(CatalogueError::UnknownProduct(_))) = &answer {
+            // An unknown code: the till audit counts these (see runtime::audit).
+            self.audits.unknown_scan(n);
+        }
+        Ok(answer?)
     }
-    answer
-}
 
-/// A scanner takes `code` off trolley `n`'s bill.
-pub async fn void(st: &AppState, n: i64, id: String, code: &str) -> Result<ScanAnswer, ApiError> {
-    let id = scan_id(id)?;
-    let item = read_code(st, code);
-    st.bills.void(n, id, item).await
+    /// A scanner takes `code` off trolley `n`'s bill.
+    pub async fn void(&self, n: i64, id: String, code: &str) -> Result<ScanAnswer, ShopError> {
+        let id = scan_id(id)?;
+        let item = self.catalogue.read(code);
+        Ok(self.bills.void(n, id, item).await?)
+    }
 }
 
 /// How a customer pays.
@@ -225,64 +401,28 @@ pub struct PaymentAnswer {
     /// Change given back [minor units].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub change_minor: Option<Minor>,
-    /// The paid bill (`GET /api/v1/bills/{id}` for the receipt).
+    /// The paid bill (`GET /api/v1/bills/{id}`, its receipt `GET /api/v1/bills/{id}/receipt`).
     pub bill_id: i64,
+    /// The sale receipt's number, taken in the payment's transaction (`db::receipts`).
+    pub receipt_number: i64,
 }
 
-fn validate(req: &PaymentRequest) -> Result<(), ApiError> {
+fn validate(req: &PaymentRequest) -> Result<(), ShopError> {
     let id = &req.payment_id;
     if id.is_empty() || id.len() > 64 || !id.bytes().all(|b| b.is_ascii_graphic()) {
-        return Err(ApiError::Invalid(
-            "payment_id must be 1 to 64 printable ASCII characters".into(),
-        ));
+        return Err(ShopError::BadPaymentId);
     }
     if req.amount_minor < 0 {
-        return Err(ApiError::Invalid(
-            "amount_minor must not be negative".into(),
-        ));
+        return Err(ShopError::NegativeAmount);
     }
     match (req.method, req.tendered_minor) {
-        (Method::Card, Some(_)) => Err(ApiError::Invalid(
-            "tendered_minor is for cash payments only".into(),
-        )),
-        (Method::Cash, Some(t)) if t < req.amount_minor => Err(ApiError::Invalid(format!(
-            "tendered_minor {t} is less than amount_minor {}",
-            req.amount_minor
-        ))),
+        (Method::Card, Some(_)) => Err(ShopError::TenderedByCard),
+        (Method::Cash, Some(t)) if t < req.amount_minor => Err(ShopError::ShortTender {
+            tendered: t,
+            amount: req.amount_minor,
+        }),
         _ => Ok(()),
     }
-}
-
-/// The stored payment `payment_id`, if any.
-async fn recorded(st: &AppState, payment_id: &str) -> Result<Option<PaymentAnswer>, ApiError> {
-    let Some((bill_id, trolley, json)) = crate::db::bills::payment(&st.db, payment_id).await?
-    else {
-        return Ok(None);
-    };
-    let event: BillEvent = serde_json::from_str(&json)
-        .map_err(|e| ApiError::Internal(anyhow::anyhow!("bill {bill_id}: bad paid event: {e}")))?;
-    let BillEvent::Paid {
-        payment_id,
-        amount_minor,
-        method,
-        till,
-        tendered_minor,
-    } = event
-    else {
-        return Err(ApiError::Internal(anyhow::anyhow!(
-            "bill {bill_id}: payment row is not a paid event"
-        )));
-    };
-    Ok(Some(PaymentAnswer {
-        payment_id,
-        till: till.unwrap_or(0),
-        trolley,
-        method,
-        amount_minor,
-        tendered_minor,
-        change_minor: tendered_minor.map(|t| Minor(t.0 - amount_minor.0)),
-        bill_id,
-    }))
 }
 
 /// The answer for a retried payment, or 409 when its id was used for another one.
@@ -290,166 +430,225 @@ fn same(
     found: PaymentAnswer,
     till: TillId,
     req: &PaymentRequest,
-) -> Result<PaymentAnswer, ApiError> {
+) -> Result<PaymentAnswer, ShopError> {
     if found.trolley == req.trolley && found.till == till {
         Ok(found)
     } else {
-        Err(ApiError::Conflict(format!(
-            "payment_id `{}` was already used for trolley {} at till {}",
-            found.payment_id, found.trolley, found.till
-        )))
+        Err(ShopError::PaymentIdUsed {
+            payment_id: found.payment_id,
+            trolley: found.trolley,
+            till: found.till,
+        })
     }
 }
 
-/// Lets the paid trolley leave if the fleet still holds it at the till (retries and crashes).
-async fn release_paid(st: &AppState, till: TillId, trolley: i64) {
-    let Some(fleet) = st.live.get() else { return };
-    let Ok(n) = u32::try_from(trolley) else {
-        return;
-    };
-    if let Ok(v) = fleet.trolley(n).await
-        && v.phase.phase == Some(TripPhase::AtTill)
-        && v.phase.till == Some(till)
-        && let Err(e) = fleet.paid(n).await
-    {
-        tracing::warn!(trolley.id = n, error = %e, "the fleet refused a paid trolley");
+impl Shop {
+    /// The stored payment `payment_id`, if any.
+    async fn recorded(&self, payment_id: &str) -> Result<Option<PaymentAnswer>, ShopError> {
+        let Some((bill_id, trolley, json)) =
+            crate::db::bills::payment(&self.db, payment_id).await?
+        else {
+            return Ok(None);
+        };
+        let event: BillEvent =
+            serde_json::from_str(&json).map_err(|e| ShopError::CorruptPayment {
+                bill: bill_id,
+                reason: format!("bad paid event: {e}"),
+            })?;
+        let BillEvent::Paid {
+            payment_id,
+            amount_minor,
+            method,
+            till,
+            tendered_minor,
+            actor: _,
+        } = event
+        else {
+            return Err(ShopError::CorruptPayment {
+                bill: bill_id,
+                reason: "payment row is not a paid event".into(),
+            });
+        };
+        let receipt_number = crate::db::receipts::number_of_payment(&self.db, &payment_id)
+            .await?
+            .ok_or_else(|| ShopError::CorruptPayment {
+                bill: bill_id,
+                reason: format!("payment `{payment_id}` has no receipt"),
+            })?;
+        Ok(Some(PaymentAnswer {
+            receipt_number,
+            payment_id,
+            till: till.unwrap_or(0),
+            trolley,
+            method,
+            amount_minor,
+            tendered_minor,
+            change_minor: tendered_minor.map(|t| Minor(t.0 - amount_minor.0)),
+            bill_id,
+        }))
     }
-}
 
-/// A till takes payment (see the module doc). `Ok((answer, true))` when it was new.
-pub async fn pay(
-    st: &AppState,
-    till: TillId,
-    req: PaymentRequest,
-) -> Result<(PaymentAnswer, bool), ApiError> {
-    validate(&req)?;
-    let fleet = st.live.fleet()?;
-    let snap = fleet.snapshot().await.map_err(fleet_error)?;
-    if !snap.tills.iter().any(|t| t.id == till) {
-        return Err(ApiError::not_found("till", till));
-    }
-    if let Some(found) = recorded(st, &req.payment_id).await? {
-        let found = same(found, till, &req)?;
-        release_paid(st, till, found.trolley).await;
-        return Ok((found, false));
-    }
-    if !st.devices.trolley_exists(req.trolley) {
-        return Err(ApiError::Invalid(format!(
-            "trolley {} does not exist",
-            req.trolley
-        )));
-    }
-    let n = number(req.trolley)?;
-    let view = snap
-        .trolleys
-        .iter()
-        .find(|t| t.number == n)
-        .ok_or_else(|| ApiError::Invalid(format!("trolley {n} is not in the store")))?;
-    if view.phase.phase != Some(TripPhase::AtTill) || view.phase.till != Some(till) {
-        let phase = view
-            .phase
-            .phase
-            .map_or("free".to_owned(), |p| p.to_string());
-        return Err(ApiError::Conflict(format!(
-            "trolley {n} is not at till {till} (it is {phase})"
-        )));
-    }
-    let (_, bill) = st.bills.event(req.trolley, BillEvent::AtTill).await?;
-    if bill.view.total_minor.0 != req.amount_minor {
-        return Err(ApiError::Invalid(format!(
-            "amount_minor {} is not the bill's total {}",
-            req.amount_minor, bill.view.total_minor.0
-        )));
-    }
-    let event = BillEvent::Paid {
-        payment_id: req.payment_id.clone(),
-        amount_minor: Minor(req.amount_minor),
-        method: req.method.as_str().to_owned(),
-        till: Some(till),
-        tendered_minor: req.tendered_minor.map(Minor),
-    };
-    match st.bills.event(req.trolley, event).await {
-        Ok(_) => {}
-        Err(e) => {
-            // A concurrent retry of the same payment may have been written meanwhile.
-            if let Some(found) = recorded(st, &req.payment_id).await? {
-                let found = same(found, till, &req)?;
-                release_paid(st, till, found.trolley).await;
-                return Ok((found, false));
-            }
-            return Err(e);
+    /// Lets the paid trolley leave if the fleet still holds it at the till (retries and crashes).
+    async fn release_paid(&self, till: TillId, trolley: i64) {
+        let Some(fleet) = self.live.get() else { return };
+        let Ok(n) = u32::try_from(trolley) else {
+            return;
+        };
+        if let Ok(v) = fleet.trolley(n).await
+            && v.phase.phase == Some(TripPhase::AtTill)
+            && v.phase.till == Some(till)
+            && let Err(e) = fleet.paid(n).await
+        {
+            tracing::warn!(trolley.id = n, error = %e, "the fleet refused a paid trolley");
         }
     }
-    let answer = recorded(st, &req.payment_id).await?.ok_or_else(|| {
-        ApiError::Internal(anyhow::anyhow!(
-            "payment {} not found after its commit",
-            req.payment_id
-        ))
-    })?;
-    release_paid(st, till, req.trolley).await;
-    Ok((answer, true))
+
+    /// A till takes payment (see the module doc), recorded as taken by `actor`.
+    /// `Ok((answer, true))` when it was new; a retry answers the first payment (and its actor).
+    pub async fn pay(
+        &self,
+        till: TillId,
+        req: PaymentRequest,
+        actor: Actor,
+    ) -> Result<(PaymentAnswer, bool), ShopError> {
+        validate(&req)?;
+        let fleet = self.live.fleet()?;
+        let snap = fleet.snapshot().await?;
+        if !snap.tills.iter().any(|t| t.id == till) {
+            return Err(ShopError::UnknownTill(till));
+        }
+        if let Some(found) = self.recorded(&req.payment_id).await? {
+            let found = same(found, till, &req)?;
+            self.release_paid(till, found.trolley).await;
+            return Ok((found, false));
+        }
+        if !self.devices.trolley_exists(req.trolley) {
+            return Err(ShopError::PaymentForUnknownTrolley(req.trolley));
+        }
+        let n = number(req.trolley)?;
+        let view = snap
+            .trolleys
+            .iter()
+            .find(|t| t.number == n)
+            .ok_or(ShopError::NotInStore(n))?;
+        if view.phase.phase != Some(TripPhase::AtTill) || view.phase.till != Some(till) {
+            let phase = view
+                .phase
+                .phase
+                .map_or("free".to_owned(), |p| p.to_string());
+            return Err(ShopError::NotAtTill {
+                trolley: n,
+                till,
+                phase,
+            });
+        }
+        let (_, bill) = self.bills.event(req.trolley, BillEvent::AtTill).await?;
+        if bill.view.total_minor.0 != req.amount_minor {
+            return Err(ShopError::WrongAmount {
+                amount: req.amount_minor,
+                total: bill.view.total_minor.0,
+            });
+        }
+        let event = BillEvent::Paid {
+            payment_id: req.payment_id.clone(),
+            amount_minor: Minor(req.amount_minor),
+            method: req.method.as_str().to_owned(),
+            till: Some(till),
+            tendered_minor: req.tendered_minor.map(Minor),
+            actor: Some(actor),
+        };
+        match self.bills.event(req.trolley, event).await {
+            Ok(_) => {}
+            Err(e) => {
+                // A concurrent retry of the same payment may have been written meanwhile.
+                if let Some(found) = self.recorded(&req.payment_id).await? {
+                    let found = same(found, till, &req)?;
+                    self.release_paid(till, found.trolley).await;
+                    return Ok((found, false));
+                }
+                return Err(e.into());
+            }
+        }
+        let answer = self
+            .recorded(&req.payment_id)
+            .await?
+            .ok_or_else(|| ShopError::LostPayment(req.payment_id.clone()))?;
+        self.release_paid(till, req.trolley).await;
+        Ok((answer, true))
+    }
 }
 
-/// The simulated shoppers' scanner: scans and checkouts through [`scan`] and [`checkout`].
+/// The simulated shoppers' scanner: scans and checkouts through [`Shop::scan`] and
+/// [`Shop::checkout`].
 #[derive(Clone)]
 pub struct ServiceShop {
-    st: AppState,
+    shop: Shop,
     seq: Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl ServiceShop {
     /// Over the running service.
-    pub fn new(st: AppState) -> Self {
+    pub fn new(shop: Shop) -> Self {
         Self {
-            st,
+            shop,
             seq: Arc::default(),
         }
     }
 }
 
-fn sim_error(e: ApiError) -> SimError {
+fn sim_error(e: impl std::fmt::Display) -> SimError {
     SimError(e.to_string())
 }
 
 impl ShopPort for ServiceShop {
     async fn catalogue(&self) -> Vec<String> {
-        self.st.catalogue.codes(200)
+        self.shop.catalogue.codes(200)
     }
 
     async fn scan(&self, trolley: u32, code: &str) -> Result<(), SimError> {
         let k = self.seq.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let id = format!("sim-{:x}-{k}", std::process::id());
-        scan(&self.st, i64::from(trolley), id, code, None)
+        self.shop
+            .scan(i64::from(trolley), id, code, None)
             .await
             .map(|_| ())
             .map_err(sim_error)
     }
 
     async fn checkout(&self, trolley: u32) -> Result<(), SimError> {
-        checkout(&self.st, i64::from(trolley))
+        self.shop
+            .checkout(i64::from(trolley))
+            .await
+            .map(|_| ())
+            .map_err(sim_error)
+    }
+
+    async fn collect(&self, trolley: u32) -> Result<(), SimError> {
+        self.shop
+            .collect(i64::from(trolley))
             .await
             .map(|_| ())
             .map_err(sim_error)
     }
 }
 
-/// The simulated cashier: pays the bill's total by card through [`pay`].
+/// The simulated cashier: pays the bill's total by card through [`Shop::pay`].
 #[derive(Clone)]
 pub struct ServiceCashier {
-    st: AppState,
+    shop: Shop,
 }
 
 impl ServiceCashier {
     /// Over the running service.
-    pub fn new(st: AppState) -> Self {
-        Self { st }
+    pub fn new(shop: Shop) -> Self {
+        Self { shop }
     }
 }
 
 impl CashierPort for ServiceCashier {
     async fn take_payment(&self, till: TillId, trolley: u32) -> Result<(), SimError> {
         let n = i64::from(trolley);
-        let bill = self.st.bills.get(n).await.map_err(sim_error)?;
+        let bill = self.shop.bills.get(n).await.map_err(sim_error)?;
         let id = bill
             .id
             .ok_or_else(|| SimError(format!("trolley {n} has no bill")))?;
@@ -460,7 +659,8 @@ impl CashierPort for ServiceCashier {
             payment_id: format!("sim-{id}"),
             tendered_minor: None,
         };
-        pay(&self.st, till, req)
+        self.shop
+            .pay(till, req, Actor::Simulated)
             .await
             .map(|_| ())
             .map_err(sim_error)

@@ -89,7 +89,7 @@ impl Simulations {
                 .map_err(|e| PlanError::Json(e.to_string()))?;
             let result = plan(&sc, &cfg, kind)?;
             Ok::<_, PlanError>(if figure {
-                SimOutput::Svg(crate::simulate::figure(&sc, Some(&result), &cfg, kind))
+                SimOutput::Svg(crate::svg::figure(&sc, Some(&result), &cfg, kind))
             } else {
                 SimOutput::Result(result)
             })

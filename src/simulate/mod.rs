@@ -7,17 +7,15 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
-use nalgebra::Point2;
 
-use crate::geometry::Real;
-use crate::planner::scenario::{PlanResult, Scenario};
-use crate::planner::{FieldKind, FieldProbe, PlanError, PlannerConfig, plan};
-use crate::svg::{FieldSample, scenario_svg};
+use crate::planner::scenario::Scenario;
+use crate::planner::{FieldKind, PlanError, PlannerConfig, plan};
+use crate::svg::figure;
 
 /// Command-line arguments of `tillway simulate`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct SimulateArgs {
-    /// Scenario files (`shared/scenarios/FORMAT.md`).
+    /// Scenario files (`tests/scenarios/FORMAT.md`).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// Which field drives the trolley: `improved` (the report's, with the route guide) or
@@ -58,27 +56,6 @@ fn svg_target(svg: &Path, name: &str, several: bool) -> anyhow::Result<PathBuf> 
     } else {
         Ok(svg.to_path_buf())
     }
-}
-
-/// The figure of a scenario: floor, obstacles, the path when given, and the field of its first
-/// leg at t = 0 (no field where the planner cannot probe it). `tillway simulate --svg` and
-/// `POST /api/v1/simulations` both draw with it.
-pub fn figure(
-    sc: &Scenario,
-    result: Option<&PlanResult>,
-    cfg: &PlannerConfig,
-    kind: FieldKind,
-) -> String {
-    let probe = FieldProbe::new(sc, cfg, kind, 0, 0.0).ok();
-    let sample = |p: Point2<Real>| {
-        probe
-            .as_ref()?
-            .sample(p)
-            .map(|(potential, force)| FieldSample { potential, force })
-    };
-    let field: Option<&dyn Fn(Point2<Real>) -> Option<FieldSample>> =
-        if probe.is_some() { Some(&sample) } else { None };
-    scenario_svg(sc, result, field)
 }
 
 /// Runs `tillway simulate`: one Result JSON line per scenario on stdout (and a figure each with

@@ -7,9 +7,9 @@
 
 use nalgebra::Point2;
 
-use super::FieldSample;
 use super::colour::{self, Rgb};
 use super::contour::simplify;
+use super::field::FieldSample;
 use super::frame::{multiples, nice_at_least};
 use super::motion::{offset, surface};
 use super::xml::{N, escape, label, w};

@@ -7,10 +7,18 @@
 
 use nalgebra::Point2;
 
-use super::FieldSample;
 use super::contour::{Grid, level_set, simplify};
 use super::frame::{Frame, multiples, nice_at_least};
 use crate::geometry::Real;
+
+/// The potential field at one point, as the planner computes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldSample {
+    /// Potential U at the point (any unit; drawn on log levels when it spans decades).
+    pub potential: Real,
+    /// Force F = −∇U at the point (drawn as a unit arrow, coloured by |F|).
+    pub force: [Real; 2],
+}
 
 /// Above this max/min ratio of the sampled potential, levels are logarithmic.
 const LOG_RATIO: f64 = 30.0;

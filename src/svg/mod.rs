@@ -33,19 +33,13 @@ mod xml;
 use nalgebra::Point2;
 
 use crate::geometry::Real;
-use crate::planner::scenario::{PlanResult, Scenario, Shape};
+use crate::geometry::shape::Shape;
+use crate::planner::scenario::{PlanResult, Scenario};
+use crate::planner::{FieldKind, FieldProbe, PlannerConfig};
 use draw::{Canvas, LEFT, TOP};
+pub use field::FieldSample;
 use frame::{Frame, multiples, nice_at_least};
 use xml::{fnv1a, label};
-
-/// The potential field at one point, as the planner computes it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FieldSample {
-    /// Potential U at the point (any unit; drawn on log levels when it spans decades).
-    pub potential: Real,
-    /// Force F = −∇U at the point (drawn as a unit arrow, coloured by |F|).
-    pub force: [Real; 2],
-}
 
 /// What to draw, and how big.
 #[derive(Debug, Clone, PartialEq)]
@@ -365,6 +359,27 @@ fn subtitle(sc: &Scenario, result: Option<&PlanResult>) -> String {
             }
         }
     }
+}
+
+/// The figure of a scenario: floor, obstacles, the path when given, and the field of its first
+/// leg at t = 0 (no field where the planner cannot probe it). `tillway simulate --svg` and
+/// `POST /api/v1/simulations` both draw with it.
+pub fn figure(
+    sc: &Scenario,
+    result: Option<&PlanResult>,
+    cfg: &PlannerConfig,
+    kind: FieldKind,
+) -> String {
+    let probe = FieldProbe::new(sc, cfg, kind, 0, 0.0).ok();
+    let sample = |p: Point2<Real>| {
+        probe
+            .as_ref()?
+            .sample(p)
+            .map(|(potential, force)| FieldSample { potential, force })
+    };
+    let field: Option<&dyn Fn(Point2<Real>) -> Option<FieldSample>> =
+        if probe.is_some() { Some(&sample) } else { None };
+    scenario_svg(sc, result, field)
 }
 
 #[cfg(test)]

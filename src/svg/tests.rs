@@ -217,11 +217,8 @@ fn the_checker_rejects_broken_xml() {
 // ---------------------------------------------------------------- fixtures
 
 fn public_scenarios() -> Vec<Scenario> {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/scenarios");
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        eprintln!("skipping: {dir} not found");
-        return Vec::new();
-    };
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/scenarios");
+    let entries = std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{dir}: {e}"));
     let mut paths: Vec<_> = entries
         .map(|e| e.unwrap().path())
         .filter(|p| {
@@ -247,6 +244,8 @@ fn small() -> Scenario {
             start: [1.0, 1.0],
             radius: 0.25,
             max_speed: 1.2,
+            max_accel: None,
+            clearance: None,
         },
         goals: vec![Goal {
             at: [8.0, 9.0],

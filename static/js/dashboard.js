@@ -25,6 +25,7 @@ const state = {
   estimates: new Map(), // trolley → estimated_wait_ms (REST)
   bills: new Map(), // trolley → {state,total_minor,item_count}
   atTillSince: new Map(), // trolley → ms when first seen with its bill at the till (for text)
+  atPickupSince: new Map(), // trolley → ms when seen arriving at the pickup bay (for text)
   audits: new Map(),
   auditLoading: new Set(),
   alerts: new Map(), // `${kind}:${trolley}` → { kind, trolley, since }: the server decides them
@@ -305,6 +306,8 @@ function onEvent(msg) {
         removeAlert('stuck', t.number);
       }
       if (t.phase !== 'at_till') removeAlert('bill_long', t.number);
+      if (t.phase !== 'ready_for_pickup') removeAlert('pickup_long', t.number);
+      else if (before !== 'ready_for_pickup') state.atPickupSince.set(t.number, Date.now());
       if (state.selected === t.number) refreshBillDialog();
       break;
     }
@@ -315,7 +318,9 @@ function onEvent(msg) {
     case 'alert':
       if (msg.kind === 'pose_recovered') removeAlert('stale_pose', msg.trolley);
       else if (msg.kind === 'unstuck') removeAlert('stuck', msg.trolley);
+      else if (msg.kind === 'on_plan') removeAlert('off_plan', msg.trolley);
       else if (msg.kind === 'bill_long') addAlert('bill_long', msg.trolley, state.atTillSince.get(msg.trolley));
+      else if (msg.kind === 'pickup_long') addAlert('pickup_long', msg.trolley, state.atPickupSince.get(msg.trolley));
       else addAlert(msg.kind, msg.trolley);
       break;
     case 'call':
@@ -374,8 +379,10 @@ const ALERT_TEXT = {
   stale_pose: (n) => `Trolley ${n}: no position from its device — stopped`,
   unreachable: (n) => `Trolley ${n}: the planner cannot reach its goal`,
   stuck: (n) => `Trolley ${n}: no progress for 30 s — something stands in its way`,
+  off_plan: (n) => `Trolley ${n}: its device is off the plan — slowed`,
   help: (n) => `Trolley ${n}: the customer asks for help`,
   bill_long: (n, since) => `Trolley ${n}: bill open at the till for ${duration(Date.now() - since)}`,
+  pickup_long: (n, since) => `Trolley ${n}: waiting at the pickup bay for ${duration(Date.now() - since)}`,
 };
 
 function addAlert(kind, trolley, since) {
@@ -739,10 +746,23 @@ async function showReceipt(n, bill, paid) {
     el('p', { class: 'total' }, el('span', { text: 'Paid' }), el('strong', { text: money(paid.amount_minor, cur) })),
     el('p', { class: 'paid-by', text: `By ${paid.method}${paid.tendered_minor != null ? ` · given ${money(paid.tendered_minor, cur)}` : ''}` }),
     paid.change_minor != null ? el('p', { class: 'change big', 'data-change': paid.change_minor, text: `Change ${money(paid.change_minor, cur)}` }) : null,
-    el('p', { class: 'small', text: `Payment ${paid.payment_id}` })));
+    el('p', { class: 'small', text: `Payment ${paid.payment_id}` }),
+    el('p', { class: 'small receipt-number', 'data-receipt-number': paid.receipt_number ?? '', text: `Receipt no. ${paid.receipt_number ?? '–'}` })));
   $('bill-actions').replaceChildren(
-    el('button', { type: 'button', onclick: () => window.print(), text: 'Print receipt' }),
+    el('button', { type: 'button', 'data-action': 'print-receipt', disabled: paid.bill_id == null, onclick: () => printReceipt(paid.bill_id), text: 'Print receipt' }),
     el('button', { type: 'button', class: 'primary', onclick: () => $('bill-dialog').close(), text: 'Done' }));
+}
+
+// ---------- the printed receipt ----------
+
+/**
+ * Opens the server's HTML receipt of a paid bill (an 80 mm roll page with its own Print
+ * button) in a window of its own; the session cookie goes along, the page asks for text/html.
+ * Not printed at once: the cashier prints from that window (its button or Ctrl+P).
+ */
+function printReceipt(billId) {
+  const w = window.open(`/api/v1/bills/${billId}/receipt`, `receipt-${billId}`);
+  if (!w) flash('The browser blocked the receipt window: allow pop-ups for this page.', true);
 }
 
 boot();

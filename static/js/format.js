@@ -40,6 +40,9 @@ export const PHASES = {
   to_pickup: 'to pickup',
   ready_for_pickup: 'ready for pickup',
   released: 'released',
+  // Issue 13: back to the trolley bay; both are free for the next customer.
+  returning: 'returning to bay',
+  parked: 'parked',
 };
 
 export function phaseLabel(p) {

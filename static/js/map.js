@@ -5,7 +5,7 @@
 // (sy = ymax − y).
 
 const NS = 'http://www.w3.org/2000/svg';
-const MOVING = new Set(['to_queue', 'queued', 'to_till', 'to_pickup', 'released']);
+const MOVING = new Set(['to_queue', 'queued', 'to_till', 'to_pickup', 'released', 'returning']);
 const FAR_PX_PER_M = 16; // below this a trolley's number (0.54 m type) is under 9 px
 
 function svg(tag, attrs = {}, text) {

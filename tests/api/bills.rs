@@ -1,10 +1,9 @@
 //! Running bills: scans, retries, voids, checkout, bad input, restarts, concurrency.
 
 use serde_json::{Value, json};
-use tillway::domain::demo;
-use tillway::domain::product::{Pricing, Product};
 
-use crate::helpers::{TestApp, on_both};
+use crate::support::demo::{bananas, unit_products};
+use crate::support::{TestApp, on_both};
 
 on_both!(
     scans_add_lines_and_totals,
@@ -17,33 +16,13 @@ on_both!(
     issue_6_whole_number_floats_are_integers,
 );
 
-fn unit_products() -> Vec<Product> {
-    demo::catalogue()
-        .into_iter()
-        .filter(|p| {
-            matches!(p.pricing, Pricing::Unit(_))
-                && p.active
-                && p.gtin.restricted_prefix().is_none()
-        })
-        .collect()
-}
-
-fn bananas() -> (Product, String) {
-    let p = demo::catalogue()
-        .into_iter()
-        .find(|p| p.name == "Bananas")
-        .expect("demo bananas");
-    let code = demo::code_to_scan(&p, &demo::label_layouts(), 1180).unwrap();
-    (p, code.short_form().to_owned())
-}
-
 async fn scan(
     app: &TestApp,
     n: i64,
     scan_id: &str,
     code: &str,
     quantity: Option<u32>,
-) -> crate::helpers::Reply {
+) -> crate::support::Reply {
     let mut body = json!({"scan_id": scan_id, "code": code});
     if let Some(q) = quantity {
         body["quantity"] = json!(q);
@@ -390,7 +369,7 @@ async fn concurrent_scanners_lose_nothing(app: TestApp) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_failed_commit_is_503_and_changes_nothing() {
     use sqlx::{Connection, Executor};
-    let app = TestApp::spawn(crate::helpers::Engine::Sqlite)
+    let app = TestApp::spawn(crate::support::Engine::Sqlite)
         .await
         .unwrap();
     let units = unit_products();
@@ -431,7 +410,7 @@ async fn a_failed_commit_is_503_and_changes_nothing() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn acknowledged_scans_survive_a_shutdown_mid_run() {
     let app = std::sync::Arc::new(
-        TestApp::spawn(crate::helpers::Engine::Sqlite)
+        TestApp::spawn(crate::support::Engine::Sqlite)
             .await
             .unwrap(),
     );
@@ -512,11 +491,13 @@ async fn a_paid_bill_makes_way_for_a_new_one(app: TestApp) {
                 method: "card".into(),
                 till: None,
                 tendered_minor: None,
+                actor: None,
             },
         )
-        .await;
+        .await
+        .map_err(tillway::http::error::ApiError::from);
     assert!(
-        matches!(wrong, Err(tillway::error::ApiError::Conflict(_))),
+        matches!(wrong, Err(tillway::http::error::ApiError::Conflict(_))),
         "{wrong:?}"
     );
     let (outcome, bill) = bills
@@ -528,6 +509,7 @@ async fn a_paid_bill_makes_way_for_a_new_one(app: TestApp) {
                 method: "card".into(),
                 till: None,
                 tendered_minor: None,
+                actor: None,
             },
         )
         .await

@@ -4,7 +4,7 @@ use serde_json::json;
 use tillway::domain::demo;
 use tillway::domain::product::{Pricing, Product};
 
-use crate::helpers::{Reply, TestApp, on_both};
+use crate::support::{Reply, TestApp, on_both};
 
 on_both!(
     audit_and_log_follow_the_bill,

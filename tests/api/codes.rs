@@ -3,8 +3,8 @@
 use serde_json::json;
 use tillway::domain::gtin::{Gtin, LabelLayouts, expand_upc_e, label_code};
 
-use crate::helpers::{TestApp, on_both};
 use crate::products::product;
+use crate::support::{TestApp, on_both};
 
 on_both!(
     resolves_every_symbology,

@@ -2,7 +2,7 @@
 
 use serde_json::json;
 
-use crate::helpers::{TestApp, contract, on_both};
+use crate::support::{TestApp, contract, on_both};
 
 on_both!(every_documented_operation_is_routed);
 
@@ -229,4 +229,38 @@ async fn authorization_matrix_follows_api_yaml(app: TestApp) {
             }
         }
     }
+}
+
+/// Found by schemathesis (ST108, response violates schema): api.yaml declared GET /api.yaml's
+/// body `type: string`, but a client (schemathesis among them) parses an `application/yaml`
+/// body before checking it. The route now declares the document it serves: this one.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn api_yaml_serves_the_document_it_declares() {
+    let app = TestApp::spawn(crate::support::Engine::Sqlite)
+        .await
+        .expect("sqlite always runs");
+    let res = app.http.get(app.url("/api.yaml")).send().await.unwrap();
+    assert_eq!(res.status(), 200);
+    assert_eq!(res.headers()["content-type"], "application/yaml");
+    let text = res.text().await.unwrap();
+    let served: serde_json::Value = serde_yaml::from_str(&text).expect("YAML");
+    let errors = contract().errors_at(
+        "#/paths/~1api.yaml/get/responses/200/content/application~1yaml/schema",
+        &served,
+    );
+    assert!(errors.is_empty(), "{errors:?}");
+    assert_eq!(
+        served,
+        contract().doc,
+        "the binary serves the tree's api.yaml"
+    );
+    assert!(
+        !contract()
+            .errors_at(
+                "#/paths/~1api.yaml/get/responses/200/content/application~1yaml/schema",
+                &json!(text),
+            )
+            .is_empty(),
+        "the schema describes the parsed document, not its text"
+    );
 }

@@ -10,8 +10,8 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use serde_json::{Value, json};
 use tokio::time::Instant;
 
-use crate::helpers::{Engine, TestApp, fill_and_check_out};
 use crate::socket::Ws;
+use crate::support::{Engine, TestApp, fill_and_check_out};
 
 const ROUTE: &str = "/api/v1/dashboard/ws";
 /// A trolley crossing the store and a busy 2-core machine: generous, never a timing assert.

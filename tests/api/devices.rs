@@ -2,7 +2,7 @@
 
 use serde_json::json;
 
-use crate::helpers::{TestApp, on_both};
+use crate::support::{TestApp, on_both};
 
 on_both!(
     no_or_unknown_token_is_401,

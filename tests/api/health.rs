@@ -2,7 +2,7 @@
 
 use serde_json::json;
 
-use crate::helpers::{Engine, TestApp, on_both};
+use crate::support::{Engine, TestApp, on_both};
 
 on_both!(
     health_and_ready_answer,

@@ -5,10 +5,9 @@
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
-use tillway::domain::demo;
-use tillway::domain::product::Pricing;
 
-use crate::helpers::{TestApp, on_both};
+use crate::support::demo::unit_products;
+use crate::support::{TestApp, on_both};
 
 on_both!(
     trolleys_and_tills_are_listed,
@@ -26,14 +25,7 @@ on_both!(
 const FAST: &[(&str, &str)] = &[("TILLWAY_SIM_SPEED", "10"), ("TILLWAY_TICK_MS", "50")];
 
 fn code(i: usize) -> String {
-    let p: Vec<_> = demo::catalogue()
-        .into_iter()
-        .filter(|p| {
-            matches!(p.pricing, Pricing::Unit(_))
-                && p.active
-                && p.gtin.restricted_prefix().is_none()
-        })
-        .collect();
+    let p = unit_products();
     p[i % p.len()].gtin.short_form().to_owned()
 }
 
@@ -50,7 +42,7 @@ async fn fill(app: &TestApp, n: i64, items: usize) {
     }
 }
 
-async fn checkout(app: &TestApp, n: i64) -> crate::helpers::Reply {
+async fn checkout(app: &TestApp, n: i64) -> crate::support::Reply {
     app.call(
         "POST",
         &format!("/api/v1/trolleys/{n}/checkout"),
@@ -60,7 +52,8 @@ async fn checkout(app: &TestApp, n: i64) -> crate::helpers::Reply {
     .await
 }
 
-async fn trolley(app: &TestApp, n: i64) -> Value {
+/// Trolley `n` as `GET /api/v1/trolleys/{n}` has it (200, else the test fails).
+pub(crate) async fn trolley(app: &TestApp, n: i64) -> Value {
     let r = app
         .get(&format!("/api/v1/trolleys/{n}"), &app.cashier())
         .await;
@@ -97,7 +90,7 @@ async fn till(app: &TestApp, id: u32) -> Value {
     r.body
 }
 
-async fn close(app: &TestApp, id: u32) -> crate::helpers::Reply {
+async fn close(app: &TestApp, id: u32) -> crate::support::Reply {
     app.call(
         "POST",
         &format!("/api/v1/tills/{id}/close"),
@@ -107,7 +100,7 @@ async fn close(app: &TestApp, id: u32) -> crate::helpers::Reply {
     .await
 }
 
-async fn open(app: &TestApp, id: u32) -> crate::helpers::Reply {
+async fn open(app: &TestApp, id: u32) -> crate::support::Reply {
     app.call(
         "POST",
         &format!("/api/v1/tills/{id}/open"),
@@ -229,7 +222,7 @@ async fn checkout_without_an_open_till_is_409_and_a_retry_queues_it(app: TestApp
     assert_eq!(r.body["trip"]["till"], 2);
 }
 
-async fn pay(app: &TestApp, till: u32, body: Value) -> crate::helpers::Reply {
+async fn pay(app: &TestApp, till: u32, body: Value) -> crate::support::Reply {
     app.post(
         &format!("/api/v1/tills/{till}/payments"),
         &app.cashier(),
@@ -356,7 +349,7 @@ async fn closing_a_till_moves_its_queue(app: TestApp) {
     let r = open(&app, 3).await;
     assert_eq!(r.status, 200, "{}", r.text);
     let mut moved: Vec<i64> = Vec::new();
-    let mut take = |r: &crate::helpers::Reply| {
+    let mut take = |r: &crate::support::Reply| {
         for m in r.body["moved"].as_array().unwrap() {
             assert_eq!(m["from"], 1, "{}", r.text);
             assert_eq!(m["to"], 3, "{}", r.text);

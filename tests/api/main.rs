@@ -1,22 +1,27 @@
 //! The integration suite: the real server on port 0, on SQLite and (with `TEST_DATABASE_URL`)
 //! on PostgreSQL, one fresh database per test. Every response a test reads through
-//! [`helpers::TestApp::call`] is checked against its schema in `api.yaml`.
+//! [`support::TestApp::call`] is checked against its schema in `api.yaml`.
 
-mod helpers;
+#[path = "../support/mod.rs"]
+mod support;
 
 mod bills;
 mod cashier;
 mod codes;
 mod contract;
 mod dashboard;
+mod device;
 mod devices;
+mod devices_among_shoppers;
 mod health;
 mod live;
 mod map;
 mod products;
+mod receipts;
 mod security;
 mod sessions;
 mod simulations;
 mod slow_clients;
 mod socket;
+mod trips;
 mod ws;

@@ -3,7 +3,7 @@
 use serde_json::{Value, json};
 use tillway::domain::gtin::Gtin;
 
-use crate::helpers::{Engine, TestApp, on_both};
+use crate::support::{Engine, TestApp, on_both};
 
 on_both!(
     put_get_delete_product,
@@ -321,7 +321,7 @@ async fn import_takes_100k_rows() {
 /// `tillway import FILE` writes every row, or none with every bad line reported.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_import_subcommand_is_all_or_nothing() {
-    let db = crate::helpers::TestDb::fresh(Engine::Sqlite).await.unwrap();
+    let db = crate::support::TestDb::fresh(Engine::Sqlite).await.unwrap();
     let file = db.data_dir.path().join("products.csv");
     let g = gtin13(9_100_000_001);
     std::fs::write(

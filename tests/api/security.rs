@@ -6,8 +6,8 @@ use std::time::Duration;
 use serde_json::json;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
-use crate::helpers::{TestApp, on_both};
 use crate::sessions::login;
+use crate::support::{TestApp, on_both};
 
 on_both!(
     every_response_carries_the_security_headers,
@@ -49,7 +49,7 @@ async fn with_cookie_from(
     path: &str,
     secret: &str,
     origin: &str,
-) -> crate::helpers::Reply {
+) -> crate::support::Reply {
     let res = app
         .http
         .request(method.parse().unwrap(), app.url(path))

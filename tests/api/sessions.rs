@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use serde_json::{Value, json};
 
-use crate::helpers::{Engine, Reply, TestApp, on_both};
+use crate::support::{Engine, Reply, TestApp, on_both};
 
 on_both!(
     login_works_by_cookie_and_by_bearer_until_logout,

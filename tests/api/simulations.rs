@@ -2,7 +2,7 @@
 
 use serde_json::{Value, json};
 
-use crate::helpers::{TestApp, on_both};
+use crate::support::{TestApp, on_both};
 
 on_both!(
     a_public_scenario_is_solved,
@@ -12,7 +12,7 @@ on_both!(
     only_staff_may_simulate
 );
 
-/// `shared/scenarios/paper-4.1.1-single-obstacle.json`, inlined so the test never skips.
+/// `tests/scenarios/paper-4.1.1-single-obstacle.json`, inlined so the test never skips.
 fn single_obstacle() -> Value {
     json!({
         "name": "paper-4.1.1-single-obstacle",

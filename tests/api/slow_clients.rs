@@ -11,7 +11,7 @@ use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
-use crate::helpers::{TestApp, on_both};
+use crate::support::{TestApp, on_both};
 
 on_both!(
     slow_and_stuck_clients_do_not_delay_the_others,

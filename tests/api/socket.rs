@@ -11,7 +11,8 @@ use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
-use crate::helpers::{TestApp, contract};
+use crate::support::contract::pointer_escape;
+use crate::support::{TestApp, contract};
 
 /// A network wait longer than this fails the test.
 pub(crate) const WAIT: Duration = Duration::from_secs(15);
@@ -25,13 +26,6 @@ pub(crate) fn route_of(path: &str) -> &'static str {
     } else {
         "/api/v1/display/ws"
     }
-}
-
-pub(crate) fn escape(s: &str) -> String {
-    s.replace('~', "~0")
-        .replace('/', "~1")
-        .replace('{', "%7B")
-        .replace('}', "%7D")
 }
 
 /// The documented messages of a route: (index, direction, type, example).
@@ -63,7 +57,7 @@ pub(crate) fn check_server_message(route: &str, msg: &Value) {
         .unwrap_or_else(|| panic!("{route} sent an undocumented message: {msg}"));
     let pointer = format!(
         "#/paths/{}/get/x-websocket-messages/{i}/schema",
-        escape(route)
+        pointer_escape(route)
     );
     let errors = contract().errors_at(&pointer, msg);
     assert!(

@@ -17,8 +17,9 @@ use tokio::time::{Instant, timeout};
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
 
-use crate::helpers::{TestApp, contract, fill, fill_and_check_out, on_both};
-use crate::socket::{End, WAIT, Ws, check_server_message, documented, escape};
+use crate::socket::{End, WAIT, Ws, check_server_message, documented};
+use crate::support::contract::pointer_escape;
+use crate::support::{TestApp, contract, fill, fill_and_check_out, on_both};
 
 #[test]
 fn every_websocket_message_example_matches_its_schema() {
@@ -36,7 +37,7 @@ fn every_websocket_message_example_matches_its_schema() {
             );
             let pointer = format!(
                 "#/paths/{}/get/x-websocket-messages/{i}/schema",
-                escape(route)
+                pointer_escape(route)
             );
             let errors = contract().errors_at(&pointer, &example);
             assert!(errors.is_empty(), "{route} {kind}: {errors:?}");
@@ -44,10 +45,25 @@ fn every_websocket_message_example_matches_its_schema() {
         }
     }
     assert!(n >= 20, "only {n} documented messages");
+    // The further examples of the messages' schemas (protocol 2's waypoint and pose) too.
+    let schemas = contract().doc["components"]["schemas"]
+        .as_object()
+        .unwrap()
+        .clone();
+    let mut more = 0;
+    for (name, schema) in schemas.iter().filter(|(k, _)| k.starts_with("Ws")) {
+        for example in schema["examples"].as_array().into_iter().flatten() {
+            let pointer = format!("#/components/schemas/{name}");
+            let errors = contract().errors_at(&pointer, example);
+            assert!(errors.is_empty(), "{name}: {errors:?}: {example}");
+            more += 1;
+        }
+    }
+    assert!(more >= 5, "only {more} schema examples");
     // A schema that takes anything would make this test useless: it must refuse a stranger.
     let pointer = format!(
         "#/paths/{}/get/x-websocket-messages/0/schema",
-        escape("/api/v1/trolleys/{n}/ws")
+        pointer_escape("/api/v1/trolleys/{n}/ws")
     );
     assert!(
         !contract()
@@ -56,7 +72,7 @@ fn every_websocket_message_example_matches_its_schema() {
     );
 }
 
-fn fleet(app: &TestApp) -> Fleet {
+pub(crate) fn fleet(app: &TestApp) -> Fleet {
     app.state
         .live
         .get()
@@ -143,6 +159,35 @@ async fn an_admin_made_trolley_without_a_fleet_entry_is_404(app: TestApp) {
     }
 }
 
+on_both!(the_first_phase_is_the_trolleys_real_state);
+
+/// The first `phase` on a trolley socket is its trip as it is: every field `null` for a free
+/// trolley (api.yaml's WsPhase example of it, exactly), its till and place once checked out.
+async fn the_first_phase_is_the_trolleys_real_state(app: TestApp) {
+    let free = contract().doc["components"]["schemas"]["WsPhase"]["examples"][0].clone();
+    assert!(free["phase"].is_null(), "{free}");
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/4/ws", Some(&app.trolley(4)))
+        .await
+        .unwrap();
+    assert_eq!(ws.next().await, free);
+    fill_and_check_out(&app, 4).await;
+    // A reconnect (a newer socket takes over) starts from the trip, not from `null`.
+    let mut again = Ws::connect(&app, "/api/v1/trolleys/4/ws", Some(&app.trolley(4)))
+        .await
+        .unwrap();
+    let first = again.next().await;
+    assert_eq!(first["type"], "phase");
+    assert!(
+        matches!(
+            first["phase"].as_str(),
+            Some("to_queue" | "queued" | "to_till" | "at_till")
+        ),
+        "{first}"
+    );
+    assert!(first["till"].as_u64().is_some(), "{first}");
+    drop(ws);
+}
+
 // --- messages, limits, keepalive, shutdown ---------------------------------------------------
 
 on_both!(trolley_messages_are_taken_or_answered_with_an_error);
@@ -154,9 +199,10 @@ async fn trolley_messages_are_taken_or_answered_with_an_error(app: TestApp) {
     let first = ws.next().await;
     assert_eq!(first["type"], "phase");
     // Every documented client example is taken without an error (checkout aside: the bill is
-    // empty, so it is refused with a reason).
+    // empty, so it is refused with a reason; and a clock answer must echo a real `clock` of
+    // this socket, which the protocol-2 test does).
     for (_, dir, kind, example) in documented("/api/v1/trolleys/{n}/ws") {
-        if dir != "client" || kind == "button" {
+        if dir != "client" || kind == "button" || kind == "clock" {
             continue;
         }
         ws.send(example).await;
@@ -404,7 +450,7 @@ type Reported = std::sync::Arc<std::sync::Mutex<BTreeMap<u32, [f64; 2]>>>;
 
 /// Whether `seen` follows the trip's order (each phase after the one before it).
 fn in_trip_order(seen: &[String]) -> bool {
-    const ORDER: [&str; 9] = [
+    const ORDER: [&str; 11] = [
         "shopping",
         "to_queue",
         "queued",
@@ -414,6 +460,8 @@ fn in_trip_order(seen: &[String]) -> bool {
         "to_pickup",
         "ready_for_pickup",
         "released",
+        "returning",
+        "parked",
     ];
     let idx: Vec<usize> = seen
         .iter()
@@ -471,7 +519,7 @@ async fn a_trolley_follows_its_waypoints_from_an_aisle_to_the_till(app: TestApp)
 }
 
 /// Gives the store trolleys `from..=to` with a trolley device token each (the demo has 20).
-async fn more_trolleys(app: &TestApp, from: i64, to: i64) -> BTreeMap<i64, String> {
+pub(crate) async fn more_trolleys(app: &TestApp, from: i64, to: i64) -> BTreeMap<i64, String> {
     let admin = app.admin();
     let mut tokens = BTreeMap::new();
     for n in from..=to {
@@ -499,8 +547,15 @@ async fn more_trolleys(app: &TestApp, from: i64, to: i64) -> BTreeMap<i64, Strin
     tokens
 }
 
-/// Aisle points at least 2 m apart, farthest from the tills first.
-fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
+/// Aisle points at least 2 m apart, farthest from the tills first: `n` of them.
+pub(crate) fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
+    let out = aisle_points(fleet, n);
+    assert_eq!(out.len(), n, "not enough aisle points");
+    out
+}
+
+/// Up to `n` aisle points at least 2 m apart, farthest from the tills first.
+pub(crate) fn aisle_points(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
     let map = fleet.map();
     // Clear of every trolley standing anywhere now (a device reporting its first pose puts its
     // trolley there at once).
@@ -520,7 +575,6 @@ fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
             break;
         }
     }
-    assert_eq!(out.len(), n, "not enough aisle points");
     out
 }
 
@@ -812,7 +866,7 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
 
 /// The whole fleet, one line per trolley and till (to tell a jam from a slow machine when a
 /// stress run fails: it goes into the failure message, which CI shows first).
-async fn fleet_dump(fleet: &Fleet) -> String {
+pub(crate) async fn fleet_dump(fleet: &Fleet) -> String {
     use std::fmt::Write;
     let snap = fleet.snapshot().await.unwrap();
     let mut out = String::new();
@@ -971,6 +1025,170 @@ async fn a_trolley_whose_pose_goes_stale_is_stopped_and_raised(app: TestApp) {
         alert,
         json!({"type": "alert", "trolley": 8, "kind": "pose_recovered"})
     );
+}
+
+// --- trolley-socket protocols 1 and 2 ------------------------------------------------------
+
+/// Reads trolley socket `ws` as its device, answering every `clock` with the fleet's clock +
+/// `offset_ms` when `offset_ms` is given (protocol 2; else never: protocol 1) and every
+/// waypoint with a pose there (stamped `t_ms` on the device's clock in protocol 2), until
+/// `want` waypoints came; those waypoints (each with `_received_ms`, the fleet's clock when it
+/// was read), and the `clock` messages seen. An `error` or a `stop` fails the test.
+async fn as_device(
+    ws: &mut Ws,
+    fleet: &Fleet,
+    offset_ms: Option<i64>,
+    want: usize,
+) -> (Vec<Value>, usize) {
+    let (mut waypoints, mut clocks) = (Vec::new(), 0);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while waypoints.len() < want {
+        assert!(
+            Instant::now() < deadline,
+            "{} waypoints, {clocks} clocks",
+            waypoints.len()
+        );
+        let m = ws.next().await;
+        match m["type"].as_str().unwrap() {
+            "clock" => {
+                clocks += 1;
+                if let Some(o) = offset_ms {
+                    let device_ms = fleet.now_ms() as i64 + o;
+                    ws.send(json!({"type": "clock", "server_ms": m["server_ms"], "device_ms": device_ms}))
+                        .await;
+                }
+            }
+            "waypoint" => {
+                let mut pose = json!({"type": "pose", "x": m["x"], "y": m["y"],
+                    "heading_rad": 0.0, "speed_mps": m["speed_mps"]});
+                if let Some(o) = offset_ms {
+                    pose["t_ms"] = json!(fleet.now_ms() as i64 + o);
+                }
+                ws.send(pose).await;
+                let mut m = m;
+                m["_received_ms"] = json!(fleet.now_ms());
+                waypoints.push(m);
+            }
+            "error" | "stop" => panic!("{m}"),
+            _ => {}
+        }
+    }
+    (waypoints, clocks)
+}
+
+on_both!(a_protocol_1_device_is_served_as_before);
+
+/// A device that never answers a `clock`: its poses are taken (a `t_ms` too, ignored without a
+/// clock to read it by), its waypoints carry neither a plan nor an offset.
+async fn a_protocol_1_device_is_served_as_before(app: TestApp) {
+    let fleet = fleet(&app);
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/5/ws", Some(&app.trolley(5)))
+        .await
+        .unwrap();
+    assert_eq!(ws.next().await["type"], "phase");
+    let start = fleet.trolley(5).await.unwrap().pose;
+    ws.send(json!({"type": "pose", "x": start.x + 0.5, "y": start.y, "heading_rad": 0.0}))
+        .await;
+    ws.send(
+        json!({"type": "pose", "x": start.x + 0.5, "y": start.y, "heading_rad": 0.0, "t_ms": 12}),
+    )
+    .await;
+    fill_and_check_out(&app, 5).await;
+    let (waypoints, clocks) = as_device(&mut ws, &fleet, None, 30).await;
+    assert!(clocks >= 1, "a clock follows the first phase and waypoint");
+    for wp in &waypoints {
+        assert!(
+            wp.get("plan").is_none() && wp.get("clock_offset_ms").is_none(),
+            "{wp}"
+        );
+    }
+    // The poses drove it: the device's, not the server's simulation.
+    let view = fleet.trolley(5).await.unwrap();
+    assert!(view.device && !view.stopped, "{view:?}");
+    let last = waypoints.last().unwrap();
+    let (dx, dy) = (
+        f64::from(view.pose.x) - last["x"].as_f64().unwrap(),
+        f64::from(view.pose.y) - last["y"].as_f64().unwrap(),
+    );
+    assert!(dx.hypot(dy) < 1.0, "{view:?} vs {last}");
+}
+
+on_both!(a_protocol_2_device_gets_plans_and_its_clock_offset);
+
+/// A device that answers the `clock` and stamps its poses: its waypoints carry the server's
+/// estimate of its clock offset and the plan ahead; an answer to no `clock` is refused.
+async fn a_protocol_2_device_gets_plans_and_its_clock_offset(app: TestApp) {
+    const OFFSET_MS: i64 = -3_600_000;
+    let fleet = fleet(&app);
+    let tick = fleet.config().tick_ms as f64;
+    let mut ws = Ws::connect(&app, "/api/v1/trolleys/5/ws", Some(&app.trolley(5)))
+        .await
+        .unwrap();
+    assert_eq!(ws.next().await["type"], "phase");
+    // The first clock follows the phase (and a waypoint, if it has one): answered at once.
+    let clock = ws.next_of("clock").await;
+    let now = fleet.now_ms();
+    let device_ms = now as i64 + OFFSET_MS;
+    // The way here took this long (reading, and checking the messages against api.yaml).
+    let there_ms = (now - clock["server_ms"].as_u64().unwrap()) as i64;
+    ws.send(json!({"type": "clock", "server_ms": clock["server_ms"], "device_ms": device_ms}))
+        .await;
+    // An answer to no clock of this socket, and one answered twice, are refused.
+    ws.send(json!({"type": "clock", "server_ms": 1, "device_ms": 2}))
+        .await;
+    ws.send(json!({"type": "clock", "server_ms": clock["server_ms"], "device_ms": device_ms}))
+        .await;
+    let e = ws.next_of("error").await;
+    assert!(
+        e["detail"].as_str().unwrap().contains("server_ms 1 "),
+        "{e}"
+    );
+    let e = ws.next_of("error").await;
+    let echoed = format!("server_ms {} ", clock["server_ms"]);
+    assert!(e["detail"].as_str().unwrap().contains(&echoed), "{e}");
+    let start = fleet.trolley(5).await.unwrap().pose;
+    ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0}))
+        .await;
+    fill_and_check_out(&app, 5).await;
+    let (waypoints, _) = as_device(&mut ws, &fleet, Some(OFFSET_MS), 40).await;
+    // A stamp far off the clock is no error (the pose counts as unstamped).
+    ws.send(json!({"type": "pose", "x": start.x, "y": start.y, "heading_rad": 0.0, "t_ms": 0}))
+        .await;
+    let first = waypoints
+        .iter()
+        .position(|w| w.get("plan").is_some())
+        .expect("a waypoint with a plan");
+    assert!(
+        first < 3,
+        "plans from the first ticks after the answer, not {first}"
+    );
+    // The way back took at most until the first waypoint with an offset was read. The estimate
+    // is `(there − back)/2` off the truth, whatever the two (NTP's bound); 1 ms more for
+    // whole milliseconds on both ends.
+    let back_ms = waypoints
+        .iter()
+        .find(|w| w.get("clock_offset_ms").is_some())
+        .map(|w| w["_received_ms"].as_u64().unwrap() - now)
+        .expect("an offset") as i64;
+    for wp in &waypoints[first..] {
+        let offset = wp["clock_offset_ms"]
+            .as_i64()
+            .expect("an offset with each plan");
+        let error = offset - OFFSET_MS;
+        assert!(
+            (-back_ms / 2 - 1..=there_ms / 2 + 1).contains(&error),
+            "{offset}: {there_ms} ms there, at most {back_ms} ms back"
+        );
+        let plan = wp["plan"]
+            .as_array()
+            .expect("a plan with every later waypoint");
+        let t = |i: usize| plan[i]["t_ms"].as_f64().unwrap();
+        assert_eq!(t(0), wp["t_ms"].as_f64().unwrap() + tick, "{wp}");
+        assert_eq!((&plan[0]["x"], &plan[0]["y"]), (&wp["x"], &wp["y"]), "{wp}");
+        assert!((1..plan.len()).all(|i| t(i) > t(i - 1)), "{wp}");
+        assert!(t(plan.len() - 1) - t(0) >= 1_000.0, "{wp}");
+    }
+    assert!(!fleet.trolley(5).await.unwrap().stopped);
 }
 
 on_both!(a_dashboard_that_never_reads_does_not_delay_a_trolleys_waypoints);

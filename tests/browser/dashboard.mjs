@@ -7,12 +7,13 @@
 // tests/browser.rs starts the server and runs this. Steps: sign in as the cashier; the map shows
 // the demo trolleys; checkouts made through the scanner REST route appear on the till panels; a
 // cashier void from the page; the trolley reaches its till; calling it shows on the board;
-// paying cash from the page shows the change and moves the trip on; a server restart; then the
+// paying cash from the page shows the change and moves the trip on; Print receipt opens the
+// server's HTML receipt of that payment in its own window; a server restart; then the
 // dashboard on a tablet (landscape and portrait, touch), opened later: the audit flags and the
 // server's bill_long alert are there; no horizontal overflow, every till panel and the map
 // reachable, a tap opens a bill whose buttons are touch-sized, a one-finger drag pans and a
 // pinch and the buttons zoom the map. Screenshots go to the screenshot dir (Chromium's
-// under the names the README shows, Firefox's with a `-firefox` suffix). Exit code 0 only if
+// under the names docs/dashboard.md shows, Firefox's with a `-firefox` suffix). Exit code 0 only if
 // every step passed.
 //
 // Rejected: playwright-core's Firefox over WebDriver BiDi (channel `moz-firefox`): 1.66 sends
@@ -35,7 +36,7 @@ const BROWSERS = {
     executablePath: '/usr/bin/chromium',
     args: ['--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage', '--disable-background-networking'],
     suffix: '',
-    shots: ['dashboard', 'bill', 'board', 'tablet', 'tablet-portrait'],
+    shots: ['dashboard', 'bill', 'board', 'tablet', 'tablet-portrait', 'receipt'],
   },
   firefox: {
     browser: 'firefox', executablePath: '/usr/bin/firefox-esr', args: [], suffix: '-firefox',
@@ -283,15 +284,31 @@ async function tablet(browser, tills, n) {
     check(Math.abs(zoom - 3) < 0.15, `${where}: a pinch from 60 to 180 px zooms in ×3 (×${zoom.toFixed(2)}): ${JSON.stringify([v1, v2])}`);
 
     // The buttons, tapped: zoom out, then the whole store again.
-    // A tap's click comes after the touch events it is made of: wait for the view to change.
-    const changed = (from) => page.waitForFunction((f) => document.querySelector('#map svg').getAttribute('viewBox') !== f,
-      { polling: POLL, timeout: 10_000 }, from.map((v) => v.toFixed(3)).join(' '));
-    await tap(page, '#zoom-out');
-    await changed(v2);
+    // A tap's click comes after the touch events it is made of, and a loaded Chromium now and
+    // then drops a tap that follows a pinch (no click at all): count the clicks the button gets,
+    // tap again only while it has none, and check the view against the clicks it got.
+    await page.waitForFunction(() => !document.querySelector('#map svg').classList.contains('panning'),
+      { polling: POLL, timeout: 10_000 });
+    const tapUntilClicked = async (sel) => {
+      await page.$eval(sel, (b) => { b.dataset.clicks = '0'; b.onclick = () => { b.dataset.clicks = String(+b.dataset.clicks + 1); }; });
+      for (let attempt = 1; ; attempt++) {
+        await tap(page, sel);
+        try {
+          await page.waitForFunction((s) => +document.querySelector(s).dataset.clicks > 0, { polling: POLL, timeout: 4_000 }, sel);
+          break;
+        } catch (e) {
+          if (attempt === 3) throw new Error(`${where}: three taps on ${sel} gave no click`);
+          log(`${where}: the browser dropped a tap on ${sel}; tapping again`);
+        }
+      }
+      await sleep(300); // a late click of a dropped tap would show here
+      return page.$eval(sel, (b) => { b.onclick = null; return +b.dataset.clicks; });
+    };
+    const clicks = await tapUntilClicked('#zoom-out');
     const v3 = await viewBox(page);
-    check(Math.abs(v3[2] / v2[2] - 1.3) < 0.01, `${where}: tapping − zooms out ×1.3: ${JSON.stringify([v2, v3])}`);
-    await tap(page, '#zoom-reset');
-    await changed(v3);
+    check(Math.abs(v3[2] / v2[2] - 1.3 ** clicks) < 0.01 * clicks,
+      `${where}: each tap on − zooms out ×1.3 (${clicks} click): ${JSON.stringify([v2, v3])}`);
+    await tapUntilClicked('#zoom-reset');
     check(JSON.stringify(await viewBox(page)) === JSON.stringify(v0), `${where}: Whole store resets the view`);
     log(`${where}: drag panned ${dx.toFixed(0)}×${dy.toFixed(0)} px; pinch zoomed ×${zoom.toFixed(2)}; buttons zoom`);
     await page.evaluate(() => window.scrollTo(0, 0));
@@ -455,12 +472,44 @@ try {
   const shown = Number(await attr(page, '#bill-dialog [data-change]', 'data-change'));
   check(shown === tendered - total, `receipt change ${shown} = ${tendered} − ${total}`);
   log('paid cash', total, 'tendered', tendered, 'change', shown);
+
+  // 7b. Print receipt: the button opens the server's HTML receipt of this bill in a window of
+  //     its own (the session cookie goes along): the store, the number, the total, the change,
+  //     styled under the page's own CSP nonce, with a Print button that prints.
+  const number = Number(await attr(page, '#bill-dialog [data-receipt-number]', 'data-receipt-number'));
+  check(Number.isInteger(number) && number >= 1, `the dialog shows the receipt number: ${number}`);
+  const opened = new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Error('the receipt window never opened')), 30_000);
+    page.once('popup', (p) => { clearTimeout(timer); resolve(p); });
+  });
+  await click(page, '#bill-dialog [data-action="print-receipt"]');
+  const rp = await opened;
+  watch(rp, 'receipt');
+  await rp.waitForSelector('#receipt', { timeout: 30_000 });
+  check(rp.url().endsWith(`/receipt`) && rp.url().includes('/api/v1/bills/'), `the receipt window's address: ${rp.url()}`);
+  check(await attr(rp, '#receipt', 'data-number') === String(number), 'the window shows the receipt of this payment');
+  const paper = await text(rp, '#receipt');
+  for (const want of ['Tillway Demo Market', (total / 100).toFixed(2), (tendered / 100).toFixed(2), (shown / 100).toFixed(2), creds.cashier_login.username]) {
+    check(paper.includes(want), `the receipt shows ${want}: ${paper}`);
+  }
+  const font = await rp.evaluate(() => getComputedStyle(document.querySelector('#receipt')).fontFamily);
+  check(/mono/i.test(font), `the receipt's own style applies (nonce): font ${font}`);
+  await rp.evaluate(() => { window.printed = 0; window.print = () => { window.printed += 1; }; });
+  await click(rp, '#print');
+  check(await rp.evaluate(() => window.printed) === 1, 'the receipt\'s Print button prints');
+  if (engine.shots.includes('receipt')) {
+    await rp.setViewport({ width: 420, height: 900, deviceScaleFactor: 2 });
+    await (await rp.$('#receipt')).screenshot({ path: join(shots, `receipt${engine.suffix}.png`) });
+  }
+  log('the receipt window shows receipt', number);
+  await rp.close();
+  await page.bringToFront();
   await page.waitForFunction(() => {
     const g = document.querySelector('#map g.trolley[data-number="7"]');
-    return g && /phase-(paid|to_pickup|ready_for_pickup|released|free)/.test(g.getAttribute('class'));
+    return g && /phase-(paid|to_pickup|ready_for_pickup|released|returning|parked|free)/.test(g.getAttribute('class'));
   }, { polling: POLL, timeout: 30_000 });
   const r = await rest('GET', '/api/v1/trolleys/7', creds.cashier);
-  check(r.status === 200 && ['paid', 'to_pickup', 'ready_for_pickup', 'released', null].includes(r.body.phase),
+  check(r.status === 200 && ['paid', 'to_pickup', 'ready_for_pickup', 'released', 'returning', 'parked', null].includes(r.body.phase),
     `trip moved on after payment: ${r.text}`);
   log('trolley 7 moved on:', r.body.phase);
   await click(page, '#bill-dialog .bill-actions .primary');

@@ -15,7 +15,7 @@ use tokio_util::sync::CancellationToken;
 use super::dashboard::NoInput;
 use super::{Control, Session, Step, Writer, close};
 use crate::domain::till_queue::TillId;
-use crate::error::ApiError;
+use crate::http::error::ApiError;
 use crate::runtime::fleet::{Fleet, FleetEvent, TillView};
 use crate::state::AppState;
 

@@ -1,17 +1,40 @@
 //! `GET /api/v1/trolleys/{n}/ws`: trolley `n`'s onboard computer (its trolley token only).
 //!
-//! Server → trolley, in this order on connect: its current `phase`, its latest `waypoint` (if
-//! any); then each new waypoint (latest wins: a slow trolley skips stale ones, never gets a
-//! backlog) and its `phase`, `call`, `stop` and `resume` events in order. When its event stream
-//! lags, the missed events are replaced by its current `phase`.
+//! Server → trolley, in this order on connect: its current `phase` (`phase: null`, and no till
+//! or queue place, while the trolley is free: no trip), its latest `waypoint` (if any); then
+//! each new waypoint (latest wins: a slow trolley skips stale ones, never gets a backlog) and
+//! its `phase`, `call`, `stop` and `resume` events in order. When its event stream lags, the
+//! missed events are replaced by its current `phase`.
+//!
+//! The first `phase` is the trolley's real state, `null` included, not a placeholder: a
+//! computer that reconnects mid-trip resumes from it, and a free trolley hears that it is free.
+//! Rejected: sending `shopping` for a free trolley (it would claim a trip the fleet does not
+//! have, and disagree with `GET /api/v1/trolleys/{n}` and the dashboard, which say `null`).
 //!
 //! Trolley → server: `pose` (its pose is the truth while it is connected; a pose older than
 //! `TILLWAY_POSE_STALE_MS` stops it and raises an alert), `obstacles` (what its sensors see,
-//! replacing what it reported before, source `2⁴¹ + n`) and `button`:
+//! replacing what it reported before, source `2⁴¹ + n`), `clock` (protocol 2, below) and
+//! `button`:
 //! * `checkout`: exactly `POST /api/v1/trolleys/{n}/checkout` (freezes the bill, queues the
 //!   trolley at the best till; pressing it again changes nothing). The answer arrives as a
 //!   `phase` event; a refusal (an empty bill, say) as an `error` message.
 //! * `help`: an `alert` of kind `help` on every dashboard; the trip goes on.
+//! * `collected`: exactly `POST /api/v1/trolleys/{n}/collect` (the customer took the trolley at
+//!   the pickup bay; it drives back to the trolley bay). The answer arrives as `phase` events
+//!   (`released`, `returning`, `parked`); a refusal (not at the pickup bay) as an `error`.
+//!
+//! **Protocol 2** (issue 11): after the first `phase` and `waypoint`, and every
+//! [`CLOCK_EVERY`], the server sends `{"type":"clock","server_ms"}` (the fleet's clock). A
+//! device that answers `{"type":"clock","server_ms","device_ms"}` (the echo and its own clock)
+//! speaks protocol 2: from its first answer its waypoints carry `clock_offset_ms` (device −
+//! fleet, the estimate of `runtime::fleet::clock`) and `plan` (the next 1–2 s as timed points
+//! on the fleet's clock), and a pose's `t_ms` (device clock) is converted to the fleet's and
+//! the pose moved on to the present by the trolley's task. A protocol-1 device never answers:
+//! its waypoints stay exactly as they were, its poses unstamped (a `t_ms` before any answer is
+//! ignored, there is no clock to read it by). Rejected: a `?protocol=2` query on the upgrade
+//! (a device would have to know the server's version before it connects; the answer tells it
+//! after), and plans for every device (a protocol-1 client reads a waypoint as one point; the
+//! bundled simulator would follow a plan it was sent, so protocol 1 would change).
 //!
 //! While the socket is open the trolley's device is connected (the server stops simulating its
 //! motion); when it closes, the server moves it again. A newer socket of the same trolley takes
@@ -19,7 +42,8 @@
 //! the dead socket's ping timeout.
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
 
 use axum::Extension;
 use axum::extract::State;
@@ -27,17 +51,19 @@ use axum::extract::ws::{WebSocketUpgrade, rejection::WebSocketUpgradeRejection};
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use tokio::sync::broadcast::error::RecvError;
+use tokio::time::{Instant, MissedTickBehavior};
 use tokio_util::sync::CancellationToken;
 
 use super::{Control, Inbox, Session, Step, Writer, close};
-use crate::error::ApiError;
 use crate::geometry::Real;
 use crate::http::auth::{Roles, TrolleyAccess};
+use crate::http::error::ApiError;
 use crate::runtime::devices::Role;
+use crate::runtime::fleet::clock::DeviceClock;
 use crate::runtime::fleet::{
-    AlertKind, Fleet, PersonReport, Pose, TrolleyEvent, TrolleyFeed, Waypoint,
+    AlertKind, Fleet, PersonReport, PlanPoint, Planned, Pose, TrolleyEvent, TrolleyFeed, Waypoint,
 };
-use crate::runtime::live::fleet_error;
+use crate::runtime::shop::Shop;
 use crate::state::AppState;
 
 /// Only a trolley's own onboard computer.
@@ -55,6 +81,10 @@ pub const MAX_RADIUS_M: Real = 5.0;
 pub const DEFAULT_TTL_MS: u64 = 1_000;
 /// Longest time to live a trolley may give an obstacle [ms].
 pub const MAX_TTL_MS: u64 = 10_000;
+
+/// Between two `clock` messages of a socket (the first follows the first `phase` and
+/// `waypoint`): often enough to follow a drifting device clock, rare enough to cost nothing.
+pub const CLOCK_EVERY: Duration = Duration::from_secs(5);
 
 /// The people source of trolley `n`'s sensors (shoppers use `2⁴⁰ + i`).
 pub fn obstacle_source(n: u32) -> u64 {
@@ -95,6 +125,19 @@ impl Connections {
     }
 }
 
+/// One socket's view of its device's clock, shared by its read loop (answers, stamps) and its
+/// send task (`clock` messages out, the offset into waypoints). Short lock sections only.
+#[derive(Debug, Clone, Default)]
+struct SocketClock {
+    inner: Arc<Mutex<DeviceClock>>,
+}
+
+impl SocketClock {
+    fn lock(&self) -> MutexGuard<'_, DeviceClock> {
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
 /// The upgrade: 401, 403 (not this trolley's token), 400, 404, 409 (no map yet), 426.
 pub(crate) async fn upgrade(
     State(st): State<AppState>,
@@ -105,7 +148,7 @@ pub(crate) async fn upgrade(
     let fleet = st.live.fleet()?.clone();
     let n = u32::try_from(access.trolley)
         .map_err(|_| ApiError::not_found("trolley", access.trolley))?;
-    let feed = fleet.feed(n).map_err(fleet_error)?;
+    let feed = fleet.feed(n)?;
     let ws = super::accept(ws, &st.config.ws)?;
     let tasks = st.tasks.clone();
     // Taken before the upgrade: a credential ended in between gives a cancelled guard.
@@ -123,12 +166,18 @@ pub(crate) async fn upgrade(
                 control,
                 reader,
             } = Session::new(socket, &st, replaced, revoked);
+            let clock = SocketClock::default();
             let mut inbox = TrolleyInbox {
-                st: st.clone(),
+                shop: st.shop.clone(),
                 fleet: fleet.clone(),
+                clock: clock.clone(),
                 n,
             };
-            super::run(&st, reader, &mut inbox, send(writer, control, feed)).await;
+            let out = Outbox {
+                fleet: fleet.clone(),
+                clock,
+            };
+            super::run(&st, reader, &mut inbox, send(writer, control, feed, out)).await;
             if conns.release(n, ticket) {
                 let _ = fleet.disconnect_device(n);
             }
@@ -141,21 +190,75 @@ pub(crate) async fn upgrade(
 #[derive(Debug, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 enum ToTrolley<'a> {
-    Waypoint(&'a Waypoint),
+    Waypoint(WaypointOut<'a>),
+    Clock {
+        /// The fleet's clock [ms since it started].
+        server_ms: u64,
+    },
 }
 
-/// The send task: waypoints (latest wins), events in order, control.
-async fn send(mut w: Writer, mut ctl: Control, mut feed: TrolleyFeed) {
+/// A waypoint as the trolley gets it: protocol 2 adds the plan ahead and the clock offset.
+#[derive(Debug, Serialize)]
+struct WaypointOut<'a> {
+    #[serde(flatten)]
+    waypoint: &'a Waypoint,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    plan: Option<&'a [PlanPoint]>,
+    /// Device clock − fleet clock [ms].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    clock_offset_ms: Option<i64>,
+}
+
+/// What the send task needs besides the socket and the trolley's feed.
+struct Outbox {
+    fleet: Fleet,
+    clock: SocketClock,
+}
+
+impl Outbox {
+    /// The waypoint message of `p` for this socket (see [`waypoint_out`]).
+    fn waypoint<'a>(&self, p: &'a Planned) -> ToTrolley<'a> {
+        let offset = self.clock.lock().offset_ms();
+        waypoint_out(p, offset)
+    }
+
+    /// A `clock` message, noted as sent before it goes (the answer may be quick).
+    fn clock(&self) -> ToTrolley<'static> {
+        let server_ms = self.fleet.now_ms();
+        self.clock.lock().sent(server_ms);
+        ToTrolley::Clock { server_ms }
+    }
+}
+
+/// The waypoint message of `p` for a socket whose device clock offset is `offset_ms`
+/// (`None` until its device answers a `clock`): protocol 1 without the plan and the offset,
+/// whatever the planning task made (a newer socket may speak another protocol than the one
+/// the plan was made for).
+fn waypoint_out(p: &Planned, offset_ms: Option<f64>) -> ToTrolley<'_> {
+    ToTrolley::Waypoint(WaypointOut {
+        waypoint: &p.waypoint,
+        plan: offset_ms.and(p.plan.as_deref()),
+        clock_offset_ms: offset_ms.map(|o| o.round() as i64),
+    })
+}
+
+/// The send task: waypoints (latest wins), events in order, clocks, control.
+async fn send(mut w: Writer, mut ctl: Control, mut feed: TrolleyFeed, out: Outbox) {
     let phase = TrolleyEvent::Phase(*feed.status.borrow());
     if !w.json(&phase).await {
         return;
     }
-    let current = *feed.waypoints.borrow_and_update();
-    if let Some(wp) = current
-        && !w.json(&ToTrolley::Waypoint(&wp)).await
+    let current = feed.planned.borrow_and_update().clone();
+    if let Some(p) = current
+        && !w.json(&out.waypoint(&p)).await
     {
         return;
     }
+    if !w.json(&out.clock()).await {
+        return;
+    }
+    let mut clocks = tokio::time::interval_at(Instant::now() + CLOCK_EVERY, CLOCK_EVERY);
+    clocks.set_missed_tick_behavior(MissedTickBehavior::Delay);
     loop {
         let ok = tokio::select! {
             biased;
@@ -173,16 +276,17 @@ async fn send(mut w: Writer, mut ctl: Control, mut feed: TrolleyFeed) {
                 }
                 Err(RecvError::Closed) => return w.close(close::GOING_AWAY, "the store is shutting down").await,
             },
-            changed = feed.waypoints.changed() => {
+            changed = feed.planned.changed() => {
                 if changed.is_err() {
                     return w.close(close::GOING_AWAY, "the store is shutting down").await;
                 }
-                let wp = *feed.waypoints.borrow_and_update();
-                match wp {
-                    Some(wp) => w.json(&ToTrolley::Waypoint(&wp)).await,
+                let p = feed.planned.borrow_and_update().clone();
+                match p {
+                    Some(p) => w.json(&out.waypoint(&p)).await,
                     None => true,
                 }
             }
+            _ = clocks.tick() => w.json(&out.clock()).await,
         };
         if !ok {
             return;
@@ -194,14 +298,18 @@ async fn send(mut w: Writer, mut ctl: Control, mut feed: TrolleyFeed) {
 #[derive(Debug, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 enum FromTrolley {
-    /// Where it is.
+    /// Where it is; protocol 2 stamps it with the device clock when it was measured [ms].
     Pose {
         x: Real,
         y: Real,
         heading_rad: Real,
         #[serde(default)]
         speed_mps: Real,
+        #[serde(default)]
+        t_ms: Option<i64>,
     },
+    /// The answer to a `clock` (protocol 2): its `server_ms`, and the device clock then [ms].
+    Clock { server_ms: u64, device_ms: i64 },
     /// What its sensors see.
     Obstacles { items: Vec<Seen> },
     /// A button pressed on the trolley.
@@ -227,11 +335,13 @@ struct Seen {
 enum Button {
     Checkout,
     Help,
+    Collected,
 }
 
 struct TrolleyInbox {
-    st: AppState,
+    shop: Shop,
     fleet: Fleet,
+    clock: SocketClock,
     n: u32,
 }
 
@@ -245,18 +355,26 @@ impl Inbox for TrolleyInbox {
                 y,
                 heading_rad,
                 speed_mps,
-            } => self
-                .fleet
-                .report_pose(
-                    self.n,
-                    Pose {
-                        x,
-                        y,
-                        heading_rad,
-                        speed_mps,
-                    },
-                )
-                .map_err(|e| e.to_string()),
+                t_ms,
+            } => {
+                let pose = Pose {
+                    x,
+                    y,
+                    heading_rad,
+                    speed_mps,
+                };
+                let measured = t_ms.and_then(|t| {
+                    let now = self.fleet.now_ms();
+                    self.clock.lock().measured_ms(t, now)
+                });
+                self.fleet
+                    .report_pose_at(self.n, pose, measured)
+                    .map_err(|e| e.to_string())
+            }
+            FromTrolley::Clock {
+                server_ms,
+                device_ms,
+            } => self.clock_answer(server_ms, device_ms),
             FromTrolley::Obstacles { items } => {
                 let items = obstacles(&items)?;
                 self.fleet
@@ -272,17 +390,59 @@ impl Inbox for TrolleyInbox {
             FromTrolley::Button {
                 button: Button::Checkout,
             } => self.checkout().await,
+            FromTrolley::Button {
+                button: Button::Collected,
+            } => self.collected().await,
         }
     }
 }
 
 impl TrolleyInbox {
+    /// A `clock` answer: a sample of the device's clock; the first makes the socket protocol 2
+    /// (its waypoints carry plans from the next tick on).
+    fn clock_answer(&mut self, server_ms: u64, device_ms: i64) -> Result<(), String> {
+        let now = self.fleet.now_ms();
+        let (first, offset_ms) = {
+            let mut c = self.clock.lock();
+            let first = !c.answered();
+            c.answer(server_ms, device_ms, now)
+                .map_err(|e| e.to_string())?;
+            (first, c.offset_ms())
+        };
+        if first {
+            tracing::info!(
+                trolley.id = self.n,
+                clock.offset_ms = offset_ms,
+                clock.rtt_ms = now.saturating_sub(server_ms),
+                "trolley {} speaks protocol 2",
+                self.n
+            );
+            self.fleet
+                .device_takes_plans(self.n)
+                .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
     /// The checkout button: what `POST /api/v1/trolleys/{n}/checkout` does (the same code).
     async fn checkout(&self) -> Result<(), String> {
-        crate::runtime::shop::checkout(&self.st, i64::from(self.n))
+        self.shop
+            .checkout(i64::from(self.n))
             .await
             .map(|_| ())
-            .map_err(|e| e.to_string())
+            // The detail the REST route would answer, so both say the same.
+            .map_err(|e| ApiError::from(e).to_string())
+    }
+}
+
+impl TrolleyInbox {
+    /// The collected button: what `POST /api/v1/trolleys/{n}/collect` does (the same code).
+    async fn collected(&self) -> Result<(), String> {
+        self.shop
+            .collect(i64::from(self.n))
+            .await
+            .map(|_| ())
+            .map_err(|e| ApiError::from(e).to_string())
     }
 }
 
@@ -339,6 +499,11 @@ mod tests {
             r#"{"type":"obstacles","items":[{"x":1,"y":2,"vx":0,"vy":0,"radius_m":0.3}]}"#,
             r#"{"type":"button","button":"checkout"}"#,
             r#"{"type":"button","button":"help"}"#,
+            r#"{"type":"button","button":"collected"}"#,
+            r#"{"type":"pose","x":1,"y":2,"heading_rad":0.5,"speed_mps":0.3,"t_ms":988790}"#,
+            r#"{"type":"pose","x":1,"y":2,"heading_rad":0,"t_ms":-5}"#,
+            r#"{"type":"clock","server_ms":1200,"device_ms":988856}"#,
+            r#"{"type":"clock","server_ms":0,"device_ms":-3600000}"#,
         ];
         for m in ok {
             assert!(serde_json::from_str::<FromTrolley>(m).is_ok(), "{m}");
@@ -348,6 +513,11 @@ mod tests {
             r#"{"type":"teleport"}"#,
             r#"{"type":"button","button":"self_destruct"}"#,
             r#"{"type":"pose","x":1,"y":2,"heading_rad":0,"extra":1}"#,
+            r#"{"type":"pose","x":1,"y":2,"heading_rad":0,"t_ms":"soon"}"#,
+            r#"{"type":"pose","x":1,"y":2,"heading_rad":0,"t_ms":1.5}"#,
+            r#"{"type":"clock","server_ms":1200}"#,
+            r#"{"type":"clock","server_ms":-1,"device_ms":5}"#,
+            r#"{"type":"clock","server_ms":1200,"device_ms":5,"rtt_ms":1}"#,
             "[]",
         ];
         for m in bad {
@@ -377,8 +547,10 @@ mod tests {
         Ok(())
     }
 
-    const VALID: [&str; 5] = [
+    const VALID: [&str; 7] = [
         r#"{"type":"pose","x":1.5,"y":2,"heading_rad":0.5,"speed_mps":0.3}"#,
+        r#"{"type":"pose","x":1.5,"y":2,"heading_rad":0.5,"speed_mps":0.3,"t_ms":988790}"#,
+        r#"{"type":"clock","server_ms":1200,"device_ms":988856}"#,
         r#"{"type":"obstacles","items":[{"x":1,"y":2,"vx":0.5,"vy":0,"radius_m":0.3,"ttl_ms":800}]}"#,
         r#"{"type":"obstacles","items":[]}"#,
         r#"{"type":"button","button":"checkout"}"#,
@@ -413,6 +585,61 @@ mod tests {
                 proptest::prop_assert!(!e.is_empty());
             }
         }
+    }
+
+    #[test]
+    fn waypoints_carry_the_plan_and_the_offset_only_in_protocol_2() {
+        let planned = Planned {
+            waypoint: Waypoint {
+                seq: 12,
+                t_ms: 1_200,
+                t_us: 1_765_629_000_123_456,
+                x: 10.5,
+                y: 3.25,
+                speed_mps: 1.0,
+                mode: crate::runtime::fleet::DriveMode::Moving,
+            },
+            plan: Some(Arc::from(vec![
+                PlanPoint {
+                    t_ms: 1_300,
+                    x: 10.5,
+                    y: 3.25,
+                },
+                PlanPoint {
+                    t_ms: 1_400,
+                    x: 10.75,
+                    y: 3.25,
+                },
+            ])),
+        };
+        let v1 = serde_json::to_value(waypoint_out(&planned, None)).unwrap();
+        let today = serde_json::json!({"type": "waypoint", "seq": 12, "t_ms": 1200,
+            "t_us": 1_765_629_000_123_456u64, "x": 10.5, "y": 3.25, "speed_mps": 1.0,
+            "mode": "moving"});
+        assert_eq!(v1, today, "protocol 1: exactly today's waypoint");
+        let text = serde_json::to_string(&waypoint_out(&planned, Some(987_653.6))).unwrap();
+        assert!(text.starts_with(r#"{"type":"waypoint","#), "{text}");
+        let v2: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v2["clock_offset_ms"], 987_654);
+        assert_eq!(
+            v2["plan"],
+            serde_json::json!([{"t_ms": 1300, "x": 10.5, "y": 3.25}, {"t_ms": 1400, "x": 10.75, "y": 3.25}])
+        );
+        // Protocol 2 before the planning task has made a plan: the offset alone.
+        let bare = Planned {
+            plan: None,
+            ..planned.clone()
+        };
+        let v = serde_json::to_value(waypoint_out(&bare, Some(-4.0))).unwrap();
+        assert_eq!(
+            (v["clock_offset_ms"].as_i64(), v.get("plan")),
+            (Some(-4), None)
+        );
+        let clock = serde_json::to_value(ToTrolley::Clock { server_ms: 4_242 }).unwrap();
+        assert_eq!(
+            clock,
+            serde_json::json!({"type": "clock", "server_ms": 4242})
+        );
     }
 
     #[test]

@@ -3,6 +3,7 @@
 
 use crate::domain::till_queue::QueueConfig;
 use crate::geometry::Real;
+use crate::geometry::store_map::PartialProfile;
 use crate::planner::PlannerConfig;
 
 /// Everything the living store needs to know, with the defaults of [`FleetConfig::default`].
@@ -13,8 +14,8 @@ pub struct FleetConfig {
     /// Simulated time runs this many times faster than the wall clock (`TILLWAY_SIM_SPEED`):
     /// ticks keep their rate, each step covers `tick_ms × sim_speed` of simulated time [–].
     pub sim_speed: f64,
-    /// Trolley speed limit [m/s].
-    pub max_speed_mps: Real,
+    /// Settings that override the map's trolley profile, field by field.
+    pub trolley: TrolleyOverride,
     /// Cashier timing for the till choice (per line, per payment) and the 2 m entry rule.
     pub queue: QueueConfig,
     /// A connected device whose last pose is older than this is stopped and raised as an
@@ -50,7 +51,7 @@ impl Default for FleetConfig {
         Self {
             tick_ms: 100,
             sim_speed: 1.0,
-            max_speed_mps: 1.0,
+            trolley: TrolleyOverride::default(),
             queue: QueueConfig::default(),
             pose_stale_ms: 2_000,
             event_capacity: 4_096,
@@ -93,8 +94,19 @@ pub struct SimConfig {
     pub items: (u32, u32),
     /// Aisle stops per trip (products are scanned at each) [–].
     pub stops: u32,
-    /// Walking speed of a shopper [m/s].
+    /// Walking speed of a shopper [m/s]; with `walk_speed_max_mps` above it, the slowest.
     pub walk_speed_mps: Real,
+    /// The fastest shopper [m/s]: each draws its own speed from `walk_speed_mps ..=
+    /// walk_speed_max_mps` (seeded); at or below `walk_speed_mps`, all walk at that.
+    pub walk_speed_max_mps: Real,
+    /// What a shopper keeps between its footprint and a standing trolley's when it walks round
+    /// one [m].
+    pub comfort_m: Real,
+    /// Whether shoppers walk as people do (the default): round a standing trolley, never
+    /// waiting for a moving one. `false`: the old rule, stopping for any trolley about to be
+    /// touched (kept while the trolleys' planners learn to keep their margin from people who
+    /// walk on at them).
+    pub walk_round_trolleys: bool,
     /// A shopper's footprint [m].
     pub person_radius_m: Real,
     /// How long a shopper's reported position stays valid [ms].
@@ -116,6 +128,9 @@ impl Default for SimConfig {
             items: (3, 25),
             stops: 3,
             walk_speed_mps: 1.0,
+            walk_speed_max_mps: 1.0,
+            comfort_m: 0.35,
+            walk_round_trolleys: true,
             person_radius_m: 0.3,
             person_ttl_ms: 1_000,
             pickup_delay_ms: 20_000,
@@ -124,3 +139,7 @@ impl Default for SimConfig {
         }
     }
 }
+
+/// The trolley profile's fields the settings override (`None`: the map's value), applied
+/// with [`PartialProfile::apply`] over the map's profile when a map version is prepared.
+pub type TrolleyOverride = PartialProfile;

@@ -7,6 +7,15 @@
 //! when no other trolley is within the till's clear radius (the report's 2 m rule). Every change
 //! of a phase or a queue goes out as events and as a [`Durable`] record, in order.
 //!
+//! # Back to the bay
+//! A collected trolley (`released`) is given a spot of the trolley bay ([`BayClaims`]: one
+//! trolley per spot) and drives there (`returning`), then stands on it (`parked`); a released
+//! trolley finding every spot held waits where it is and asks again every tick. A free trolley
+//! standing on a spot when it is added holds that spot. A spot is given up only when a new trip
+//! takes its trolley (checkout, a shopper starting, a drive elsewhere), so a spot a trolley is
+//! on its way to is never given to another. `returning` and `parked` are free for the next
+//! customer like `released`: a checkout starts a new trip there.
+//!
 //! It never blocks on a trolley or a client: goals go out on `watch` channels, events on
 //! `broadcast`, records on an unbounded channel the persister drains.
 
@@ -19,11 +28,12 @@ use tokio::sync::{broadcast, mpsc, oneshot, watch};
 use tokio::time::{Instant, MissedTickBehavior, interval};
 use tokio_util::sync::CancellationToken;
 
-use super::FleetError;
 use super::config::FleetConfig;
+use super::error::FleetError;
 use super::events::{Durable, FleetEvent, PhaseInfo, Pose, TillView, TripRecord, TrolleyEvent};
-use super::trolley::Goal;
+use super::goal::Goal;
 use super::world::{Board, MapState, People};
+use crate::domain::bay::BayClaims;
 use crate::domain::till_queue::{
     Assignment, QueueError, Reassignment, TillId, TillQueues, TillSpec, clear_of_others,
 };
@@ -84,8 +94,9 @@ pub enum Cmd {
     /// A restart found the trolley's bill paid while its restored trip is still on the way
     /// to its till or at it (the records after the payment were lost): leave for pickup.
     Settled(u32, Reply<()>),
-    /// The customer took the trolley at the pickup bay.
-    Taken(u32, Reply<()>),
+    /// The customer took the trolley at the pickup bay; answers how many records were sent to
+    /// the persister by then (wait for that many to be handled: the release is durable).
+    Taken(u32, Reply<u64>),
     /// A cashier reopened the bill: back to shopping, out of the queue.
     Reopen(u32, Reply<()>),
     /// Drive a free or shopping trolley somewhere (demo, or sending it to the bay).
@@ -114,6 +125,7 @@ enum Target {
     Waiting(TillId, usize),
     Stop(TillId),
     Pickup(usize),
+    /// A spot of the trolley bay (the one the trolley holds in `BayClaims`).
     Bay(usize),
 }
 
@@ -140,6 +152,10 @@ pub struct Controller {
     last_views: Vec<TillView>,
     last_queues: Option<TillQueues>,
     record_seq: u64,
+    /// Who holds which trolley-bay spot (`map.bay`).
+    bay: BayClaims,
+    /// Records sent to the persister so far.
+    sent: u64,
 }
 
 fn phase_err(phase: Option<TripPhase>, action: &'static str) -> FleetError {
@@ -173,6 +189,7 @@ impl Controller {
     ) -> Result<Self, FleetError> {
         let map = map_tx.borrow().clone();
         let queues = TillQueues::new(cfg.queue, till_specs(&map))?;
+        let bay = BayClaims::new(spot_count(&map));
         Ok(Self {
             cfg,
             map,
@@ -186,6 +203,8 @@ impl Controller {
             last_views: Vec::new(),
             last_queues: None,
             record_seq: 0,
+            bay,
+            sent: 0,
         })
     }
 
@@ -222,6 +241,7 @@ impl Controller {
                 // No record for a new, free trolley: at a restart it would overwrite the
                 // saved trip before `restore` reads it back (the service loads first, but a
                 // crash between adding and restoring would lose every trip).
+                self.claim_standing(trolley);
             }
             Cmd::Arrived { trolley, seq } => self.arrived(trolley, seq),
             Cmd::StartShopping(n, r) => {
@@ -237,7 +257,7 @@ impl Controller {
                 let _ = r.send(self.settled(n));
             }
             Cmd::Taken(n, r) => {
-                let _ = r.send(self.taken(n));
+                let _ = r.send(self.taken(n).map(|()| self.sent));
             }
             Cmd::Reopen(n, r) => {
                 let _ = r.send(self.reopen(n));
@@ -316,8 +336,14 @@ impl Controller {
     fn start_shopping(&mut self, n: u32) -> Result<(), FleetError> {
         let u = self.unit(n)?;
         match u.trip.map(|t| t.phase) {
-            None | Some(TripPhase::Released) => {
+            None => {
                 u.trip = Some(Trip::new(n));
+                self.bay.release(n);
+                Ok(())
+            }
+            Some(p) if p.is_over() => {
+                u.trip = Some(Trip::new(n));
+                self.bay.release(n);
                 Ok(())
             }
             Some(TripPhase::Shopping) => Ok(()),
@@ -327,13 +353,11 @@ impl Controller {
 
     fn checkout(&mut self, n: u32, lines: u32) -> Result<Assignment, FleetError> {
         let phase = self.unit(n)?.trip.map(|t| t.phase);
-        if !matches!(
-            phase,
-            None | Some(TripPhase::Shopping | TripPhase::Released)
-        ) {
+        if !free_or_shopping(phase) {
             return Err(phase_err(phase, "check out"));
         }
         let a = self.with_drive(|q, drive| q.checkout(n, lines, |t| drive(n, t)))?;
+        self.bay.release(n);
         let u = self.unit(n)?;
         if phase != Some(TripPhase::Shopping) {
             u.trip = Some(Trip::new(n));
@@ -427,6 +451,7 @@ impl Controller {
                     phase: TripPhase::AtTill,
                     till: Some(till),
                     slot: None,
+                    spot: None,
                 });
                 self.paid(n)
             }
@@ -437,31 +462,73 @@ impl Controller {
 
     fn taken(&mut self, n: u32) -> Result<(), FleetError> {
         self.apply(n, TripEvent::Released)?;
-        self.release(n);
+        if let Some(u) = self.units.get_mut(&n) {
+            u.lines = 0;
+        }
+        self.set_target(n, Target::None);
+        self.send_home(n);
         Ok(())
     }
 
-    fn release(&mut self, n: u32) {
-        let home = self.cfg.return_to_bay;
-        let spot = self.free_index(
-            |t| matches!(t, Target::Bay(_)),
-            |t| match t {
-                Target::Bay(i) => Some(*i),
-                _ => None,
-            },
-        );
-        if let Some(u) = self.units.get_mut(&n) {
-            u.trip = None;
-            u.lines = 0;
+    /// Sends released trolley `n` back to the bay: it claims a spot and drives there
+    /// (`returning`). With every spot held or blocked it stays `released` where it is (the next
+    /// tick asks again); with `return_to_bay` off it always does.
+    fn send_home(&mut self, n: u32) {
+        if !self.cfg.return_to_bay || self.phase(n) != Some(TripPhase::Released) {
+            return;
         }
-        self.set_target(
-            n,
-            if home {
-                Target::Bay(spot)
-            } else {
-                Target::None
-            },
-        );
+        let Some(spot) = self.claim_spot(n, None) else {
+            return;
+        };
+        match self.apply(n, TripEvent::Returning { spot }) {
+            Ok(()) => self.set_target(n, Target::Bay(spot as usize)),
+            Err(e) => {
+                tracing::warn!(trolley.id = n, error = %e, "return to the bay refused by the trip");
+                self.bay.release(n);
+            }
+        }
+    }
+
+    /// Claims a bay spot for trolley `n` (`prefer` if it is free): one no other trolley holds
+    /// and none that holds no spot stands on.
+    fn claim_spot(&mut self, n: u32, prefer: Option<u32>) -> Option<u32> {
+        let map = self.map.clone();
+        let board = self.board.all();
+        let me = self.units.get(&n).map(|u| u.h.idx);
+        let near = 2.0 * map.world.radius_m();
+        let holders: Vec<u32> = self.bay.claims().map(|(_, t)| t).collect();
+        let blocked = |s: u32| {
+            let Some(p) = map.bay.get(s as usize) else {
+                return true;
+            };
+            board.iter().enumerate().any(|(i, e)| {
+                Some(i) != me && !holders.contains(&e.trolley) && (e.pos - p).norm() < near
+            })
+        };
+        self.bay.claim(n, prefer, blocked)
+    }
+
+    /// A free trolley standing on a bay spot (as it is added) holds that spot.
+    fn claim_standing(&mut self, n: u32) {
+        let Some(pos) = self
+            .units
+            .get(&n)
+            .and_then(|u| self.board.get(u.h.idx))
+            .map(|e| e.pos)
+        else {
+            return;
+        };
+        let tolerance = self.cfg.spot_tolerance_m;
+        let on = self
+            .map
+            .bay
+            .iter()
+            .position(|s| (s - pos).norm() <= tolerance);
+        if let Some(s) = on.and_then(|s| u32::try_from(s).ok())
+            && self.bay.holder(s).is_none()
+        {
+            self.bay.claim(n, Some(s), |x| x != s);
+        }
     }
 
     fn reopen(&mut self, n: u32) -> Result<(), FleetError> {
@@ -480,12 +547,16 @@ impl Controller {
 
     fn drive_to(&mut self, n: u32, p: Point2<Real>) -> Result<(), FleetError> {
         let phase = self.unit(n)?.trip.map(|t| t.phase);
-        if !matches!(
-            phase,
-            None | Some(TripPhase::Shopping | TripPhase::Released)
-        ) {
+        if !free_or_shopping(phase) {
             return Err(phase_err(phase, "be driven"));
         }
+        if phase.is_some_and(TripPhase::is_over) {
+            // Driven away from the bay: its return is over, it is simply free.
+            if let Some(u) = self.units.get_mut(&n) {
+                u.trip = None;
+            }
+        }
+        self.bay.release(n);
         self.set_target(n, Target::Free(p));
         Ok(())
     }
@@ -512,8 +583,8 @@ impl Controller {
         f: impl FnOnce(&mut TillQueues, &dyn Fn(u32, TillId) -> Option<u64>) -> R,
     ) -> R {
         let before = self.queues.clone();
-        let (units, board, map, cfg) = (&self.units, &self.board, &self.map, &self.cfg);
-        let drive = |n: u32, t: TillId| drive_ms_of(units, board, map, cfg, &before, n, t);
+        let (units, board, map) = (&self.units, &self.board, &self.map);
+        let drive = |n: u32, t: TillId| drive_ms_of(units, board, map, &before, n, t);
         f(&mut self.queues, &drive)
     }
 
@@ -586,6 +657,9 @@ impl Controller {
             Target::Pickup(_) if u.trip.is_some_and(|t| t.phase == TripPhase::ToPickup) => {
                 self.apply(n, TripEvent::ArrivedAtPickup)
             }
+            Target::Bay(_) if u.trip.is_some_and(|t| t.phase == TripPhase::Returning) => {
+                self.apply(n, TripEvent::Parked)
+            }
             _ => Ok(()),
         };
         if let Err(e) = res {
@@ -595,6 +669,16 @@ impl Controller {
 
     fn tick(&mut self) {
         self.people.prune(Instant::now());
+        // Released trolleys that found no free bay spot ask again.
+        let waiting: Vec<u32> = self
+            .units
+            .iter()
+            .filter(|(_, u)| u.trip.is_some_and(|t| t.phase == TripPhase::Released))
+            .map(|(&n, _)| n)
+            .collect();
+        for n in waiting {
+            self.send_home(n);
+        }
         let ids: Vec<TillId> = self.queues.tills().map(|t| t.id).collect();
         let board = self.board.all();
         for t in ids {
@@ -718,7 +802,13 @@ impl Controller {
             }),
             seq: self.record_seq,
         };
-        let _ = self.persist.send(Durable::Trip(rec));
+        self.save(Durable::Trip(rec));
+    }
+
+    /// Hands `record` to the persister, counted.
+    fn save(&mut self, record: Durable) {
+        self.sent += 1;
+        let _ = self.persist.send(record);
     }
 
     /// Publishes trolley `n`'s phase if it changed: its status, its feed, the dashboard, the
@@ -754,7 +844,7 @@ impl Controller {
         }
         if self.last_queues.as_ref() != Some(&self.queues) {
             self.last_queues = Some(self.queues.clone());
-            let _ = self.persist.send(Durable::Queues(self.queues.clone()));
+            self.save(Durable::Queues(self.queues.clone()));
         }
     }
 
@@ -768,6 +858,20 @@ impl Controller {
         }
         self.map = state.clone();
         self.map_tx.send_replace(state);
+        // Spots beyond the new bay are gone: their trolleys are sent home again.
+        for n in self.bay.resize(spot_count(&self.map)) {
+            if let Some(u) = self.units.get_mut(&n)
+                && let Some(t) = u.trip.as_mut()
+                && matches!(t.phase, TripPhase::Returning | TripPhase::Parked)
+            {
+                *t = Trip {
+                    phase: TripPhase::Released,
+                    spot: None,
+                    ..Trip::new(n)
+                };
+                u.target = Target::None;
+            }
+        }
         // Symbolic targets (slot k of till t) may sit elsewhere now: order them again.
         let targets: Vec<(u32, Target)> = self.units.iter().map(|(&n, u)| (n, u.target)).collect();
         for (n, t) in targets {
@@ -818,9 +922,10 @@ impl Controller {
             .max(self.record_seq);
         for (n, r) in &latest {
             let u = self.unit(*n)?;
-            u.trip = r.trip.filter(|t| t.phase != TripPhase::Released);
+            u.trip = r.trip;
             u.lines = r.lines;
         }
+        self.restore_spots(&latest);
         // Reconcile: queued trips must be in a queue, queue entries must have a queued trip.
         let queued: Vec<(u32, Trip)> = self
             .units
@@ -879,6 +984,9 @@ impl Controller {
                 Some((TripPhase::ToPickup | TripPhase::ReadyForPickup, _)) => {
                     Target::Pickup(n as usize)
                 }
+                Some((TripPhase::Returning | TripPhase::Parked, _)) => trip
+                    .and_then(|t| t.spot)
+                    .map_or(Target::None, |s| Target::Bay(s as usize)),
                 _ => Target::None,
             };
             let target = match target {
@@ -913,13 +1021,66 @@ impl Controller {
     }
 }
 
+impl Controller {
+    /// After a restore: every returning or parked trolley holds its saved spot again (another
+    /// free one if that one is taken, `released` if none is: it asks again each tick); a
+    /// trolley in a trip that is not over holds none.
+    fn restore_spots(&mut self, latest: &BTreeMap<u32, TripRecord>) {
+        for &n in latest.keys() {
+            let Some(trip) = self.units.get(&n).and_then(|u| u.trip) else {
+                continue;
+            };
+            match trip.phase {
+                TripPhase::Returning | TripPhase::Parked => {
+                    // A spot claimed as it was added (where it stood) gives way to its own.
+                    let held = self.bay.spot_of(n);
+                    if held.is_some() && held != trip.spot {
+                        self.bay.release(n);
+                    }
+                    let got = self.claim_spot(n, trip.spot);
+                    let Some(u) = self.units.get_mut(&n) else {
+                        continue;
+                    };
+                    u.trip = Some(match got {
+                        Some(s) if Some(s) == trip.spot => trip,
+                        Some(s) => Trip {
+                            phase: TripPhase::Returning,
+                            spot: Some(s),
+                            ..trip
+                        },
+                        None => Trip {
+                            phase: TripPhase::Released,
+                            spot: None,
+                            ..trip
+                        },
+                    });
+                }
+                // Released (it asks for a spot at the next tick) or still under way.
+                _ => {
+                    self.bay.release(n);
+                }
+            }
+        }
+    }
+}
+
+/// How many spots the bay of `map` has.
+fn spot_count(map: &MapState) -> u32 {
+    u32::try_from(map.bay.len()).unwrap_or(u32::MAX)
+}
+
+/// Whether a trolley in `phase` may start a new trip or go on shopping: free, shopping, or its
+/// trip is over (released, returning to the bay, parked).
+fn free_or_shopping(phase: Option<TripPhase>) -> bool {
+    phase.is_none_or(|p| p == TripPhase::Shopping || p.is_over())
+}
+
 /// Drive time of trolley `n` to the end of till `t`'s queue, from the route length at the
 /// trolley speed [ms, simulated]; `None` when no route reaches it.
 fn drive_ms_of(
     units: &BTreeMap<u32, Unit>,
     board: &Board,
     map: &MapState,
-    cfg: &FleetConfig,
     queues: &TillQueues,
     n: u32,
     t: TillId,
@@ -934,6 +1095,6 @@ fn drive_ms_of(
         *g.waiting.first().unwrap_or(&g.slots[g.slots.len() - 1])
     };
     let route = map.world.route().route(&map.world, from, end)?;
-    let m = route_length(from, &route) / cfg.max_speed_mps.max(1e-3);
+    let m = route_length(from, &route) / map.profile.max_speed_mps.max(1e-3);
     Some((f64::from(m) * 1_000.0) as u64)
 }

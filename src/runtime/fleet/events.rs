@@ -3,26 +3,17 @@
 //! waypoint and status (`watch`: latest wins), and the snapshot a lagging client resyncs from.
 //!
 //! Every type here is plain serde data with `type` tags in snake case: the service sends them over
-//! WebSockets as they are (or maps them), and persists [`TripRecord`]s.
+//! WebSockets as they are (or maps them). The records it persists ([`TripRecord`], [`Durable`])
+//! are plain domain data (`domain::fleet`).
+
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::domain::till_queue::{TillId, TillQueues};
-use crate::domain::trip::{Trip, TripPhase};
+pub use crate::domain::fleet::{Durable, Pose, TripRecord};
+use crate::domain::till_queue::TillId;
+use crate::domain::trip::TripPhase;
 use crate::geometry::Real;
-
-/// Where a trolley is: store frame (x east, y north), metres, heading from +x counter-clockwise.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Pose {
-    /// East [m].
-    pub x: Real,
-    /// North [m].
-    pub y: Real,
-    /// Heading [rad].
-    pub heading_rad: Real,
-    /// Speed [m/s].
-    pub speed_mps: Real,
-}
 
 /// How the trolley's last step went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -61,6 +52,29 @@ pub struct Waypoint {
     pub mode: DriveMode,
 }
 
+/// One point of the plan ahead of a waypoint: where the trolley should be, and when. JSON:
+/// `{"t_ms":1300,"x":10.6,"y":3.2}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlanPoint {
+    /// When [ms since the fleet started, wall clock].
+    pub t_ms: u64,
+    /// East [m].
+    pub x: Real,
+    /// North [m].
+    pub y: Real,
+}
+
+/// A waypoint and, for a device that takes them (trolley-socket protocol 2), the plan ahead
+/// of it: what the trolley's own socket sends.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Planned {
+    /// The waypoint.
+    pub waypoint: Waypoint,
+    /// The next one to two seconds of the plan, the waypoint first (at `t_ms` + one tick),
+    /// then one point per tick; `None` for a device that does not take plans, or none at all.
+    pub plan: Option<Arc<[PlanPoint]>>,
+}
+
 /// A trolley's trip as customers and devices see it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PhaseInfo {
@@ -89,11 +103,19 @@ pub enum AlertKind {
     Stuck,
     /// It makes progress again, reached its goal or got a new one (ends `stuck`).
     Unstuck,
+    /// The device's pose disagrees with the plan by more than the margins allow: the trolley
+    /// is slowed (or, twice as far off, stopped) and planned from where its device is.
+    OffPlan,
+    /// The device's pose agrees with the plan again (ends `off_plan`).
+    OnPlan,
     /// The customer pressed the trolley's help button.
     Help,
     /// The trolley has stood at its till longer than `TILLWAY_BILL_LONG_MS` (raised by
     /// `runtime::alerts`, not by the trolley's task).
     BillLong,
+    /// The trolley has waited at the pickup bay longer than `TILLWAY_PICKUP_LONG_MS` without
+    /// being collected (raised by `runtime::alerts`; ends when it is collected).
+    PickupLong,
 }
 
 /// An event of one trolley, sent to it alone (its feed). JSON tagged by `type`.
@@ -159,22 +181,6 @@ pub struct FleetSnapshot {
     pub tills: Vec<TillView>,
 }
 
-/// The durable state of one trolley, saved at every phase or queue change. The service keeps the
-/// latest per trolley; [`crate::runtime::fleet::Fleet::restore`] takes them back.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TripRecord {
-    /// The trolley's number.
-    pub trolley: u32,
-    /// Its trip; `None` when the trolley is free.
-    pub trip: Option<Trip>,
-    /// Lines on its bill.
-    pub lines: u32,
-    /// Where it was when the record was made.
-    pub pose: Pose,
-    /// Monotonic change counter of the fleet (order of records) [–].
-    pub seq: u64,
-}
-
 /// An event for dashboards. JSON tagged by `type`, e.g.
 /// `{"type":"phase","trolley":4,"phase":"queued","till":2,"queue_position":3,"slot":2}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -226,14 +232,4 @@ pub enum FleetEvent {
         /// The version.
         version: u64,
     },
-}
-
-/// What the persistence seam is asked to make durable, in order.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case")]
-pub enum Durable {
-    /// The latest state of one trolley (replace the previous one).
-    Trip(TripRecord),
-    /// The whole till-queue state (replace the previous one).
-    Queues(TillQueues),
 }

@@ -6,21 +6,30 @@
 //! * [`config`]: [`FleetConfig`], [`SimConfig`] (plain structs, units in names).
 //! * [`events`]: everything the fleet publishes ([`FleetEvent`], [`TrolleyEvent`], [`Waypoint`]).
 //! * [`world`]: the prepared map, the board of poses, the people.
-//! * [`trolley`]: the planning task; [`controller`]: the trip controller.
-//! * [`store`]: the persistence seam ([`TripStore`]); [`sim`]: shoppers and cashier.
+//! * [`trolley`]: the planning task, whose decisions are [`drive`]'s; [`controller`]: the trip
+//!   controller; [`goal`]: its orders.
+//! * [`clock`]: a device's clock against the fleet's (pure), for stamped poses.
+//! * [`error`]: [`FleetError`], why the fleet refuses.
+//! * [`store`]: the persistence seam ([`TripStore`]); [`sim`]: shoppers and cashier;
+//!   [`walkers`]: how shoppers walk round standing trolleys (pure).
 //!
 //! Concurrency: tasks talk over `watch` (latest wins: goals, waypoints, device poses, map
 //! versions), `broadcast` (events: a slow receiver lags, it never slows the sender) and unbounded
 //! `mpsc` (arrivals and commands to the controller, records to the persister). The only locks
 //! are inside [`world::Board`], [`world::People`] and the handle's registry: short, synchronous.
 
+pub mod clock;
 pub mod config;
 pub mod controller;
+pub mod drive;
+pub mod error;
 pub mod events;
+pub mod goal;
 pub mod sim;
 pub mod stats;
 pub mod store;
 pub mod trolley;
+pub mod walkers;
 pub mod world;
 
 use std::collections::BTreeMap;
@@ -34,58 +43,30 @@ use tokio_util::task::TaskTracker;
 
 pub use config::{FleetConfig, SimConfig};
 use controller::{Cmd, Controller, CtlHandle};
+pub use error::FleetError;
 pub use events::{
-    AlertKind, DriveMode, Durable, FleetEvent, FleetSnapshot, PhaseInfo, Pose, TillView,
-    TripRecord, TrolleyEvent, TrolleyView, Waypoint,
+    AlertKind, DriveMode, Durable, FleetEvent, FleetSnapshot, PhaseInfo, PlanPoint, Planned, Pose,
+    TillView, TripRecord, TrolleyEvent, TrolleyView, Waypoint,
 };
+use goal::Goal;
 pub use stats::{TickReport, TickStats};
 pub use store::{MemoryStore, StoreError, TripStore};
-use trolley::{Device, Goal, Live, TrolleyTask};
-use world::{Board, BoardEntry, People};
-pub use world::{MapState, PersonReport};
+use trolley::{Device, Live, Reported, TrolleyTask};
+use world::{Board, People};
+pub use world::{BoardEntry, MapState, PersonReport};
 
-use crate::domain::till_queue::{Assignment, QueueError, Reassignment, TillId, TillQueues};
-use crate::domain::trip::TripError;
+use crate::domain::till_queue::{Assignment, Reassignment, TillId, TillQueues};
 use crate::geometry::Real;
-use crate::geometry::store_map::{MapError, StoreMap};
-
-/// Why the fleet refused (HTTP: unknown ids 404, illegal steps 409, bad maps 422).
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum FleetError {
-    /// No trolley with this number.
-    #[error("trolley {0} does not exist")]
-    UnknownTrolley(u32),
-    /// A trolley with this number is already running.
-    #[error("trolley {0} already exists")]
-    DuplicateTrolley(u32),
-    /// The trip refuses the step.
-    #[error(transparent)]
-    Trip(#[from] TripError),
-    /// The queues refuse the step.
-    #[error(transparent)]
-    Queue(#[from] QueueError),
-    /// The map is not valid.
-    #[error(transparent)]
-    Map(#[from] MapError),
-    /// A new map version must keep the tills and their slots.
-    #[error("the new map changes the tills: {0}")]
-    TillsChanged(String),
-    /// Nobody is at the till.
-    #[error("nobody is at till {0}")]
-    NobodyAtTill(TillId),
-    /// A position that is not a finite point (or, for a device's pose, is far outside the store).
-    #[error("position is not a finite point inside the store")]
-    BadPosition,
-    /// The fleet has shut down.
-    #[error("the fleet has shut down")]
-    Closed,
-}
+use crate::geometry::store_map::StoreMap;
 
 /// What a trolley's socket listens to.
 #[derive(Debug)]
 pub struct TrolleyFeed {
     /// Its latest waypoint (latest wins, no backlog).
     pub waypoints: watch::Receiver<Option<Waypoint>>,
+    /// The same with the plan ahead of it, for a device that takes plans (see
+    /// [`Fleet::device_takes_plans`]); published just before `waypoints`.
+    pub planned: watch::Receiver<Option<Planned>>,
     /// Its phases, calls and stops, in order (on lag: resync from `status`).
     pub events: broadcast::Receiver<TrolleyEvent>,
     /// Its current phase.
@@ -95,6 +76,7 @@ pub struct TrolleyFeed {
 struct Entry {
     device: watch::Sender<Device>,
     waypoint: watch::Receiver<Option<Waypoint>>,
+    planned: watch::Receiver<Option<Planned>>,
     feed: broadcast::Sender<TrolleyEvent>,
     status: watch::Receiver<PhaseInfo>,
     live: watch::Receiver<Live>,
@@ -114,6 +96,8 @@ struct Inner {
     shutdown: CancellationToken,
     tasks: TaskTracker,
     stats: Arc<TickStats>,
+    /// How many records the persister has handled (see `store::persist`).
+    handled: watch::Receiver<u64>,
 }
 
 /// The handle to the living store. Cheap to clone; every method is non-blocking or awaits only
@@ -157,6 +141,7 @@ impl Fleet {
         let (events, _) = broadcast::channel(cfg.event_capacity.max(1));
         let (ctl_tx, ctl_rx) = mpsc::unbounded_channel();
         let (persist_tx, persist_rx) = mpsc::unbounded_channel();
+        let (handled_tx, handled) = watch::channel(0u64);
         let board = Arc::new(Board::default());
         let people = Arc::new(People::default());
         let controller = Controller::new(
@@ -171,7 +156,7 @@ impl Fleet {
             controller.run(ctl_rx, shutdown.clone()),
             tracing::info_span!("fleet.controller"),
         ));
-        tasks.spawn(store::persist(store, persist_rx));
+        tasks.spawn(store::persist(store, persist_rx, handled_tx));
         Ok(Fleet {
             inner: Arc::new(Inner {
                 cfg,
@@ -185,6 +170,7 @@ impl Fleet {
                 shutdown,
                 tasks,
                 stats: Arc::default(),
+                handled,
             }),
         })
     }
@@ -192,6 +178,19 @@ impl Fleet {
     /// The settings.
     pub fn config(&self) -> &FleetConfig {
         &self.inner.cfg
+    }
+
+    /// When the fleet started: time zero of its clock, which waypoints, plans and `clock`
+    /// messages are on.
+    pub fn epoch(&self) -> Instant {
+        self.inner.epoch
+    }
+
+    /// The fleet's clock now [ms since [`Fleet::epoch`], wall clock].
+    pub fn now_ms(&self) -> u64 {
+        Instant::now()
+            .saturating_duration_since(self.inner.epoch)
+            .as_millis() as u64
     }
 
     /// The map version planned on now.
@@ -233,8 +232,10 @@ impl Fleet {
             connected: false,
             since: Instant::now(),
             pose: None,
+            plans: false,
         });
         let (wp_tx, wp_rx) = watch::channel(None);
+        let (planned_tx, planned_rx) = watch::channel(None);
         let (feed_tx, _) = broadcast::channel(cfg.trolley_feed_capacity.max(1));
         let (status_tx, status_rx) = watch::channel(PhaseInfo {
             phase: None,
@@ -270,6 +271,7 @@ impl Fleet {
                 Entry {
                     device: device_tx,
                     waypoint: wp_rx,
+                    planned: planned_rx,
                     feed: feed_tx.clone(),
                     status: status_rx,
                     live: live_rx,
@@ -299,6 +301,7 @@ impl Fleet {
             goal: goal_rx,
             device: device_rx,
             waypoint: wp_tx,
+            planned: planned_tx,
             feed: feed_tx,
             live: live_tx,
             events: inner.events.clone(),
@@ -334,6 +337,7 @@ impl Fleet {
         let e = reg.get(&n).ok_or(FleetError::UnknownTrolley(n))?;
         Ok(TrolleyFeed {
             waypoints: e.waypoint.clone(),
+            planned: e.planned.clone(),
             events: e.feed.subscribe(),
             status: e.status.clone(),
         })
@@ -427,9 +431,20 @@ impl Fleet {
         self.ask(|r| Cmd::Settled(n, r)).await
     }
 
-    /// The customer took trolley `n` at the pickup bay: `released`.
+    /// The customer took trolley `n` at the pickup bay: `released`, then back to a free spot of
+    /// the trolley bay (`returning`, `parked`). The service's `Shop::collect` (the trolley's
+    /// button, `POST /api/v1/trolleys/{n}/collect`) and the simulated customers call it.
+    ///
+    /// Answers once the release is durable (the records it made are saved), so an answered
+    /// collect survives a crash right after it.
     pub async fn taken(&self, n: u32) -> Result<(), FleetError> {
-        self.ask(|r| Cmd::Taken(n, r)).await
+        let sent = self.ask(|r| Cmd::Taken(n, r)).await?;
+        let mut handled = self.inner.handled.clone();
+        handled
+            .wait_for(|&h| h >= sent)
+            .await
+            .map(|_| ())
+            .map_err(|_| FleetError::Closed)
     }
 
     /// A cashier reopened trolley `n`'s bill: out of the queue, back to `shopping`.
@@ -477,10 +492,12 @@ impl Fleet {
 
     /// Trolley `n`'s device connected: from now on its pose comes from [`Fleet::report_pose`]
     /// and goes stale after `pose_stale_ms`.
+    /// It takes no plans until [`Fleet::device_takes_plans`] says so.
     pub fn connect_device(&self, n: u32) -> Result<(), FleetError> {
         self.device(n, |d| {
             d.connected = true;
             d.since = Instant::now();
+            d.plans = false;
         })
     }
 
@@ -489,13 +506,34 @@ impl Fleet {
         self.device(n, |d| {
             d.connected = false;
             d.pose = None;
+            d.plans = false;
         })
+    }
+
+    /// Trolley `n`'s connected device takes the plan ahead with each waypoint (it speaks
+    /// trolley-socket protocol 2): from the next tick its [`TrolleyFeed::planned`] carries
+    /// one. Until it disconnects or another device connects.
+    pub fn device_takes_plans(&self, n: u32) -> Result<(), FleetError> {
+        self.device(n, |d| d.plans = d.connected)
     }
 
     /// Trolley `n`'s device reports its pose: finite, and inside the store's walls or at most
     /// [`POSE_SLACK_M`] outside them (else [`FleetError::BadPosition`]; a device that far off
     /// is lost, and the planner must never start from there).
     pub fn report_pose(&self, n: u32, pose: Pose) -> Result<(), FleetError> {
+        self.report_pose_at(n, pose, None)
+    }
+
+    /// [`Fleet::report_pose`] of a pose the device measured at `measured_ms` (the fleet's
+    /// clock, [`Fleet::now_ms`]; `None`: unknown, it counts as measured when it came). A
+    /// stamped pose is moved on to the present at its velocity when the trolley's task takes it
+    /// in; a stamp later than now is taken as now.
+    pub fn report_pose_at(
+        &self,
+        n: u32,
+        pose: Pose,
+        measured_ms: Option<u64>,
+    ) -> Result<(), FleetError> {
         let ok = [pose.x, pose.y, pose.heading_rad, pose.speed_mps]
             .iter()
             .all(|v| v.is_finite());
@@ -506,7 +544,16 @@ impl Fleet {
         if !ok || !inside {
             return Err(FleetError::BadPosition);
         }
-        self.device(n, |d| d.pose = Some((pose, Instant::now())))
+        let received = Instant::now();
+        let now_ms = received
+            .saturating_duration_since(self.inner.epoch)
+            .as_millis() as u64;
+        let report = Reported {
+            pose,
+            received,
+            measured_ms: measured_ms.map(|m| m.min(now_ms)),
+        };
+        self.device(n, |d| d.pose = Some(report))
     }
 
     /// People or things on the floor seen by `source` (a sensor, a trolley, a shopper):
@@ -547,6 +594,12 @@ impl Fleet {
             .into_iter()
             .map(|e| (e.trolley, [e.pos.x, e.pos.y]))
             .collect()
+    }
+
+    /// Every trolley on the board now: position, velocity and, for a device-driven one on its
+    /// way, the trail of its last reported pose (no controller round trip).
+    pub fn board(&self) -> Vec<BoardEntry> {
+        self.inner.board.all()
     }
 
     /// Tick punctuality of every planning task of this fleet.

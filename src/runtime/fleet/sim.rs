@@ -1,8 +1,9 @@
 //! The living demo: simulated shoppers, a simulated cashier and customers who collect their
 //! trolleys. Shoppers walk the aisles as people in every planner's world, push a trolley from
-//! shelf to shelf (the server drives it), scan real catalogue products and press checkout through
-//! [`ShopPort`] — the service implements it with the same code path as the REST scanner. The
-//! cashier takes payment through [`CashierPort`].
+//! shelf to shelf (the server drives it), scan real catalogue products, press checkout and
+//! collect their trolley at the pickup bay through [`ShopPort`] — the service implements it with
+//! the same code path as the REST scanner and the trolley's `collected` button. The cashier takes
+//! payment through [`CashierPort`].
 //!
 //! Simulated time runs `FleetConfig::sim_speed` times faster: every delay here is simulated and
 //! is slept for `1 / sim_speed` of it.
@@ -18,7 +19,9 @@ use rand::{Rng, SeedableRng};
 use tokio::time::{MissedTickBehavior, interval, sleep};
 
 use super::config::SimConfig;
-use super::{DriveMode, Fleet, FleetError, PersonReport};
+use super::error::FleetError;
+use super::walkers::{Body, STANDING_MPS, Walk};
+use super::{DriveMode, Fleet, PersonReport};
 use crate::domain::till_queue::TillId;
 use crate::domain::trip::TripPhase;
 use crate::geometry::Real;
@@ -42,6 +45,9 @@ pub trait ShopPort: Send + Sync + 'static {
     fn scan(&self, trolley: u32, code: &str) -> impl Future<Output = Result<(), SimError>> + Send;
     /// Presses checkout: the service freezes the bill and calls `Fleet::checkout`.
     fn checkout(&self, trolley: u32) -> impl Future<Output = Result<(), SimError>> + Send;
+    /// The customer collects the trolley at the pickup bay: the service calls `Fleet::taken`
+    /// (the trolley then drives itself back to the trolley bay).
+    fn collect(&self, trolley: u32) -> impl Future<Output = Result<(), SimError>> + Send;
 }
 
 /// The cashier's side of the service, for the simulated cashier.
@@ -86,6 +92,10 @@ impl ShopPort for DirectShop {
             m.remove(&trolley).unwrap_or(0)
         };
         self.fleet.checkout(trolley, lines).await?;
+        Ok(())
+    }
+    async fn collect(&self, trolley: u32) -> Result<(), SimError> {
+        self.fleet.taken(trolley).await?;
         Ok(())
     }
 }
@@ -140,7 +150,7 @@ pub fn spawn<S: ShopPort, C: CashierPort>(fleet: &Fleet, cfg: SimConfig, shop: S
         tasks.spawn(async move {
             tokio::select! {
                 _ = token.cancelled() => {}
-                _ = run_pickup(fleet, cfg) => {}
+                _ = run_pickup(fleet, cfg, shop) => {}
             }
         });
     }
@@ -185,7 +195,7 @@ async fn run_cashier<C: CashierPort>(fleet: Fleet, port: C) {
 }
 
 /// Polls the trolleys; a customer collects a ready trolley after the pickup delay.
-async fn run_pickup(fleet: Fleet, cfg: Arc<SimConfig>) {
+async fn run_pickup<S: ShopPort>(fleet: Fleet, cfg: Arc<SimConfig>, shop: Arc<S>) {
     let mut busy: BTreeSet<u32> = BTreeSet::new();
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<u32>();
     loop {
@@ -200,9 +210,10 @@ async fn run_pickup(fleet: Fleet, cfg: Arc<SimConfig>) {
                 continue;
             }
             let (fleet, tx, n, wait) = (fleet.clone(), tx.clone(), t.number, cfg.pickup_delay_ms);
+            let shop = shop.clone();
             tokio::spawn(async move {
                 sim_sleep(&fleet, wait).await;
-                if let Err(e) = fleet.taken(n).await {
+                if let Err(e) = shop.collect(n).await {
                     tracing::warn!(trolley.id = n, error = %e, "simulated pickup failed");
                 }
                 let _ = tx.send(n);
@@ -213,32 +224,18 @@ async fn run_pickup(fleet: Fleet, cfg: Arc<SimConfig>) {
 }
 
 /// One shopper, forever: take the trolley, visit a few shelves (walking, the trolley driven
-/// there), scan, check out, wait until the trolley is released, pause.
+/// there), scan, check out, wait until the trolley is collected, pause (the trolley drives back
+/// to the bay meanwhile, and is taken from wherever it is for the next trip).
 async fn shopper<S: ShopPort>(fleet: Fleet, shop: Arc<S>, cfg: Arc<SimConfig>, i: usize, n: u32) {
     let mut rng = StdRng::seed_from_u64(cfg.seed.wrapping_add(i as u64 * 7919));
     let source = (1u64 << 40) | i as u64;
+    let speed = walk_speed(&cfg, &mut rng);
     let codes = shop.catalogue().await;
     if codes.is_empty() {
         tracing::warn!("empty catalogue: shopper {i} stays home");
         return;
     }
-    // Enter the floor at an aisle point clear of every trolley.
-    let mut me = {
-        let m = fleet.map();
-        let keep = cfg.person_radius_m + m.world.radius_m() + 0.5;
-        let taken = fleet.positions();
-        let mut p = m.aisles[rng.random_range(0..m.aisles.len())];
-        for _ in 0..100 {
-            if taken
-                .iter()
-                .all(|(_, q)| (Point2::new(q[0], q[1]) - p).norm() > keep)
-            {
-                break;
-            }
-            p = m.aisles[rng.random_range(0..m.aisles.len())];
-        }
-        p
-    };
+    let mut me = enter_floor(&fleet, &cfg, &mut rng);
     loop {
         if fleet.start_shopping(n).await.is_err() {
             sim_sleep(&fleet, 5_000).await;
@@ -261,7 +258,7 @@ async fn shopper<S: ShopPort>(fleet: Fleet, shop: Arc<S>, cfg: Arc<SimConfig>, i
                 .filter(|p| (p - shelf).norm() > 1.0 && (p - shelf).norm() < 4.0)
                 .min_by(|a, b| (a - me).norm().total_cmp(&(b - me).norm()))
                 .unwrap_or(shelf);
-            me = walk(&fleet, &cfg, source, me, near).await;
+            me = walk(&fleet, &cfg, source, speed, me, near).await;
             // Standing at the shelf while scanning.
             let standing = PersonReport {
                 x: me.x,
@@ -288,16 +285,65 @@ async fn shopper<S: ShopPort>(fleet: Fleet, shop: Arc<S>, cfg: Arc<SimConfig>, i
             sim_sleep(&fleet, 10_000).await;
             continue;
         }
-        // The customer sits down: gone from the floor until the trolley is ready.
+        // The customer sits down: gone from the floor until the trip is over (the trolley
+        // collected: released, on its way back to the bay or parked).
         fleet.report_people(source, &[], true);
         let Ok(feed) = fleet.feed(n) else { return };
         let mut status = feed.status;
-        while status.borrow_and_update().phase.is_some() {
+        while status
+            .borrow_and_update()
+            .phase
+            .is_some_and(|p| !p.is_over())
+        {
             if status.changed().await.is_err() {
                 return;
             }
         }
         sim_sleep(&fleet, cfg.pause_ms).await;
+        // The next trip starts where the customer comes in again, not where the last one was
+        // left: a trolley may be driving over that spot by now.
+        me = enter_floor(&fleet, &cfg, &mut rng);
+    }
+}
+
+/// Room a shopper entering the floor leaves to every trolley, beyond both footprints: a
+/// trolley driving at them stops well within it [m].
+const ENTRY_ROOM_M: Real = 1.5;
+
+/// An aisle point for a shopper to enter the floor at, clear of every trolley by
+/// [`ENTRY_ROOM_M`] (the best of 100 draws when the floor is crowded).
+fn enter_floor(fleet: &Fleet, cfg: &SimConfig, rng: &mut impl Rng) -> Point2<Real> {
+    let m = fleet.map();
+    let keep = cfg.person_radius_m + m.world.radius_m() + ENTRY_ROOM_M;
+    let taken = fleet.positions();
+    let room = |p: Point2<Real>| {
+        taken
+            .iter()
+            .map(|(_, q)| (Point2::new(q[0], q[1]) - p).norm())
+            .fold(Real::INFINITY, Real::min)
+    };
+    let mut best = m.aisles[rng.random_range(0..m.aisles.len())];
+    for _ in 0..100 {
+        if room(best) > keep {
+            break;
+        }
+        let p = m.aisles[rng.random_range(0..m.aisles.len())];
+        if room(p) > room(best) {
+            best = p;
+        }
+    }
+    best
+}
+
+/// A shopper's walking speed [m/s]: its own, drawn from `walk_speed_mps ..=
+/// walk_speed_max_mps`; with no range, `walk_speed_mps`, drawing nothing (the seeded choices
+/// after it stay as they were before shoppers had speeds of their own).
+fn walk_speed(cfg: &SimConfig, rng: &mut impl Rng) -> Real {
+    let (slow, fast) = (cfg.walk_speed_mps, cfg.walk_speed_max_mps);
+    if fast > slow {
+        rng.random_range(slow..=fast)
+    } else {
+        slow
     }
 }
 
@@ -317,18 +363,106 @@ async fn wait_arrived(fleet: &Fleet, n: u32, limit_ms: u64) {
     }
 }
 
-/// Walks from `from` to `to` along the route guide at walking speed, reporting the shopper as a
-/// person every tick; stops while a trolley is about to be touched (people mind trolleys too).
-/// Returns where the walk ended.
-async fn walk(
+/// Walks a shopper (reported as `source`) from `from` to `to` along the route guide at
+/// `speed_mps`, reporting it as a person every tick with its true velocity (the planners
+/// predict it from that). It never waits for a moving trolley (their planners keep the margin
+/// and give way); a standing one, or one ahead it catches up with, it walks round at
+/// `cfg.comfort_m` (see [`walkers`]), or, with no room on either side, waits for, giving up the
+/// walk after 20 s (simulated). Returns where the walk ended. With `cfg.walk_round_trolleys` off, the old rule instead: it stops for any
+/// trolley about to be touched.
+///
+/// [`walkers`]: super::walkers
+pub async fn walk(
     fleet: &Fleet,
     cfg: &SimConfig,
     source: u64,
+    speed_mps: Real,
+    from: Point2<Real>,
+    to: Point2<Real>,
+) -> Point2<Real> {
+    if !cfg.walk_round_trolleys {
+        return walk_minding_trolleys(fleet, cfg, source, speed_mps, from, to).await;
+    }
+    let map = fleet.map();
+    // Shoppers keep out of the queue lanes, as trolleys passing by do.
+    let (floor, route) = match map.through.route().route(&map.through, from, to) {
+        Some(r) => (&map.through, r),
+        None => (
+            &map.world,
+            map.world
+                .route()
+                .route(&map.world, from, to)
+                .unwrap_or_default(),
+        ),
+    };
+    let body = Body {
+        person_radius_m: cfg.person_radius_m,
+        trolley_radius_m: map.world.radius_m(),
+        comfort_m: cfg.comfort_m,
+    };
+    let mut walk = Walk::new(from, route, speed_mps, body);
+    let fc = fleet.config().clone();
+    let dt = fc.dt_s();
+    // Standing trolleys farther than this are not in this tick's way yet [m].
+    let range = body.keep_m() + speed_mps * dt + STANDING_RANGE_M;
+    let mut tick = interval(Duration::from_millis(fc.tick_ms.max(1)));
+    tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut standing = Vec::new();
+    let mut heading = Vector2::zeros();
+    while !walk.done() {
+        tick.tick().await;
+        standing.clear();
+        let here = walk.here();
+        for e in fleet.board() {
+            if (e.pos - here).norm() > range {
+                continue;
+            }
+            // Standing or creeping, or ahead and slower along the walker's way: a walker walks
+            // round it as round a standing one (where it is now), never into its back or side.
+            // One coming at the walker or across at speed is its planner's to give way to.
+            let catching_up = (e.pos - here).dot(&heading) > 0.0
+                && (0.0..speed_mps - OVERTAKE_MPS).contains(&e.vel.dot(&heading));
+            if e.vel.norm() >= CREEPING_MPS.max(STANDING_MPS) && !catching_up {
+                continue;
+            }
+            standing.push(e.pos);
+            standing.extend(e.trail.filter(|t| (t - e.pos).norm() > 1e-3));
+        }
+        let s = walk.step(floor, &standing, dt);
+        heading = s.velocity.try_normalize(1e-6).unwrap_or(heading);
+        fleet.report_people(
+            source,
+            &[PersonReport {
+                x: s.at.x,
+                y: s.at.y,
+                vx: s.velocity.x,
+                vy: s.velocity.y,
+                radius_m: cfg.person_radius_m,
+                ttl_ms: cfg.person_ttl_ms,
+            }],
+            true,
+        );
+        // No room round a trolley for long (one filling an aisle): give up this walk.
+        if walk.waited_s() > GIVE_UP_S {
+            break;
+        }
+    }
+    walk.here()
+}
+
+/// The rule before issue 11, kept switchable while the trolleys learn to keep their margin
+/// from people who walk on: walks from `from` to `to` along the route guide at `speed_mps`,
+/// reporting the shopper as a person every tick; stops while a trolley, moving or not, is
+/// about to be touched, and gives the walk up after 20 s so blocked. Returns where it ended.
+async fn walk_minding_trolleys(
+    fleet: &Fleet,
+    cfg: &SimConfig,
+    source: u64,
+    speed_mps: Real,
     from: Point2<Real>,
     to: Point2<Real>,
 ) -> Point2<Real> {
     let map = fleet.map();
-    // Shoppers keep out of the queue lanes, as trolleys passing by do.
     let route = map
         .through
         .route()
@@ -347,7 +481,7 @@ async fn walk(
         while (wp - here).norm() > 1e-3 {
             tick.tick().await;
             let d = wp - here;
-            let step = d.norm().min(cfg.walk_speed_mps * dt);
+            let step = d.norm().min(speed_mps * dt);
             let next = here + d.normalize() * step;
             let blocked = fleet.positions().iter().any(|(_, p)| {
                 let p = Point2::new(p[0], p[1]);
@@ -359,7 +493,7 @@ async fn walk(
             } else {
                 stuck = 0;
                 here = next;
-                d.normalize() * cfg.walk_speed_mps
+                d.normalize() * speed_mps
             };
             fleet.report_people(
                 source,
@@ -373,11 +507,57 @@ async fn walk(
                 }],
                 true,
             );
-            // Blocked for long (a parked trolley in the way): give up this walk.
-            if f64::from(stuck) * f64::from(dt) > 20.0 {
+            if f64::from(stuck) * f64::from(dt) > f64::from(GIVE_UP_S) {
                 return here;
             }
         }
     }
     here
+}
+
+/// A walker looks for standing trolleys this far beyond the comfort distance and its stride
+/// [m]: a way is checked again every tick, so one farther ahead is met in time.
+const STANDING_RANGE_M: Real = 6.0;
+/// A trolley ahead that moves on slower than the walker by at least this is one the walker
+/// catches up with, and walks round [m/s].
+const OVERTAKE_MPS: Real = 0.1;
+/// A trolley slower than this is walked round as a standing one, where it is now [m/s]: one
+/// creeping out of a squeeze or settling at a refuge has no room left to give way, and a
+/// person goes round a trolley that barely moves rather than into it.
+const CREEPING_MPS: Real = 0.3;
+/// A walker blocked this long gives up its walk [s, simulated].
+const GIVE_UP_S: Real = 20.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_shopper_draws_its_own_speed_from_the_range() {
+        let cfg = SimConfig {
+            walk_speed_mps: 0.8,
+            walk_speed_max_mps: 1.5,
+            ..SimConfig::default()
+        };
+        let speeds: Vec<Real> = (0..50)
+            .map(|i| walk_speed(&cfg, &mut StdRng::seed_from_u64(cfg.seed + i * 7919)))
+            .collect();
+        assert!(speeds.iter().all(|v| (0.8..=1.5).contains(v)), "{speeds:?}");
+        let lo = speeds.iter().copied().fold(Real::INFINITY, Real::min);
+        let hi = speeds.iter().copied().fold(0.0, Real::max);
+        assert!(lo < 0.95 && hi > 1.35, "spread over the range: {lo}..{hi}");
+        // Seeded: the same shopper walks at the same speed in every run.
+        let again = walk_speed(&cfg, &mut StdRng::seed_from_u64(cfg.seed));
+        assert_eq!(again, speeds[0]);
+    }
+
+    #[test]
+    fn without_a_range_every_shopper_walks_at_the_one_speed_and_draws_nothing() {
+        let cfg = SimConfig::default();
+        assert_eq!(cfg.walk_speed_max_mps, cfg.walk_speed_mps);
+        let mut rng = StdRng::seed_from_u64(7);
+        assert_eq!(walk_speed(&cfg, &mut rng), 1.0);
+        let next: u64 = rng.random();
+        assert_eq!(next, StdRng::seed_from_u64(7).random::<u64>());
+    }
 }

@@ -78,7 +78,13 @@ impl TripStore for MemoryStore {
 }
 
 /// Saves every record in order; ends when the controller is gone and the channel is drained.
-pub async fn persist<S: TripStore>(store: S, mut rx: mpsc::UnboundedReceiver<Durable>) {
+/// After each record (saved, or given up on and logged) `handled` counts one more, so a caller
+/// can wait until the records sent before its answer are durable (`Fleet::taken`).
+pub async fn persist<S: TripStore>(
+    store: S,
+    mut rx: mpsc::UnboundedReceiver<Durable>,
+    handled: tokio::sync::watch::Sender<u64>,
+) {
     while let Some(rec) = rx.recv().await {
         let mut wait = Duration::from_millis(50);
         for attempt in 1..=3 {
@@ -92,5 +98,6 @@ pub async fn persist<S: TripStore>(store: S, mut rx: mpsc::UnboundedReceiver<Dur
                 Err(e) => tracing::error!(error = %e, "saving fleet state failed; record dropped"),
             }
         }
+        handled.send_modify(|n| *n += 1);
     }
 }

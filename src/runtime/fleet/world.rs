@@ -12,14 +12,15 @@ use std::sync::RwLock;
 use nalgebra::{Point2, Vector2};
 use tokio::time::Instant;
 
-use super::FleetError;
 use super::config::FleetConfig;
+use super::error::FleetError;
 use crate::domain::till_queue::TillId;
 use crate::geometry::Real;
 use crate::geometry::shape::{Obstacle, PolygonShape, segment_segment_distance};
-use crate::geometry::store_map::{FixtureKind, PlaceKind, StoreMap};
+use crate::geometry::store_map::{FixtureKind, MapError, PlaceKind, StoreMap};
+use crate::planner::motion::POSE_SIGMA_K;
 use crate::planner::scenario::ObstacleKind;
-use crate::planner::{MovingObstacle, StaticWorld};
+use crate::planner::{MotionProfile, MovingObstacle, StaticWorld};
 
 /// A parking or waiting spot keeps this much clearance beyond the trolley's radius [m]: enough
 /// that a trolley standing there leaves room for another to pass on one side, so spots are never
@@ -54,6 +55,8 @@ pub struct MapState {
     pub version: u64,
     /// The map as stored.
     pub map: StoreMap,
+    /// The trolleys' body and margins: the map's profile, with the settings' overrides.
+    pub profile: MotionProfile,
     /// The planner's prepared floor.
     pub world: StaticWorld,
     /// The same floor with every till's queue lane gated shut just past its last slot: where
@@ -107,12 +110,33 @@ impl KeepClear {
     }
 }
 
+/// The least distance between the centres of two parking spots for trolleys of `profile`: two
+/// footprints and the trolley margin between them (at least 0.1 m) [m].
+pub fn bay_spacing_m(profile: &crate::geometry::store_map::TrolleyProfile) -> Real {
+    2.0 * profile.radius_m + profile.trolley_margin_m.max(0.1)
+}
+
 /// A trolley this close to a shelf stands in an aisle, where a shopper leaves it [m].
 const AISLE_REACH_M: Real = 1.5;
 
-/// Whether `p` lies beside one of the `gondolas`: in an aisle.
+/// Within this of a shelf's end, along its length, a place is the aisle's mouth, where the
+/// ways along the aisle and across its end meet: not in the aisle, and nobody waits there [m].
+const AISLE_END_M: Real = 1.0;
+
+/// Whether `p` lies beside one of the `gondolas`, along its length and off its ends: in an
+/// aisle. (A trolley left waiting at an aisle's mouth stood in the way of every trolley turning
+/// round the shelf's end, and jammed the queue it waited for.)
 fn beside_shelf(gondolas: &[Obstacle], p: Point2<Real>) -> bool {
-    gondolas.iter().any(|g| g.distance(p) < AISLE_REACH_M)
+    gondolas.iter().any(|g| {
+        let b = g.aabb();
+        let size = b.maxs - b.mins;
+        let (lo, hi, along) = if size.x >= size.y {
+            (b.mins.x, b.maxs.x, p.x)
+        } else {
+            (b.mins.y, b.maxs.y, p.y)
+        };
+        along > lo + AISLE_END_M && along < hi - AISLE_END_M && g.distance(p) < AISLE_REACH_M
+    })
 }
 
 fn pt(xy: [Real; 2]) -> Point2<Real> {
@@ -146,13 +170,20 @@ impl TillGeom {
 impl MapState {
     /// Validates and prepares a map (milliseconds: call it off the async threads).
     pub fn prepare(map: StoreMap, version: u64, cfg: &FleetConfig) -> Result<Self, FleetError> {
+        let mut map = map;
+        map.trolley = cfg.trolley.apply(map.trolley);
         let prepared = map.validate()?;
+        let profile = MotionProfile::of_trolleys(&map.trolley);
+        // Routes keep the shelf margin, grown by the pose's uncertainty.
+        let planner = cfg
+            .planner
+            .keeping(profile.static_margin_m + profile.uncertainty_m());
         let world = StaticWorld::new(
             prepared.min,
             prepared.max,
             prepared.obstacles.clone(),
-            map.trolley_radius_m,
-            &cfg.planner,
+            map.trolley.radius_m,
+            &planner,
         );
         let mut gated = prepared.obstacles;
         gated.extend(map.tills.iter().filter_map(|t| {
@@ -163,8 +194,8 @@ impl MapState {
             prepared.min,
             prepared.max,
             gated,
-            map.trolley_radius_m,
-            &cfg.planner,
+            map.trolley.radius_m,
+            &planner,
         );
         // Boxes around every lane (slots and stop) where no spot may lie.
         let lanes: Vec<(Point2<Real>, Point2<Real>)> = map
@@ -184,7 +215,7 @@ impl MapState {
         let stops: Vec<(Point2<Real>, Real)> = map
             .tills
             .iter()
-            .map(|t| (pt(t.stop), t.clear_radius_m + map.trolley_radius_m + 0.3))
+            .map(|t| (pt(t.stop), t.clear_radius_m + map.trolley.radius_m + 0.3))
             .collect();
         // The way into each lane: no spot may stand in it, or trolleys waiting for a slot wall the
         // lane's mouth off from the one whose slot it is (measured: a 300 s jam at till 2).
@@ -201,15 +232,16 @@ impl MapState {
             lanes,
             stops,
             approaches,
-            radius_m: map.trolley_radius_m,
+            radius_m: map.trolley.radius_m,
         };
         let allowed = |p: Point2<Real>| {
             world.clearance_exact(p) >= SPOT_CLEARANCE_M && !keep_clear.contains(p)
         };
-        let spacing = cfg.spot_spacing_m.max(2.0 * map.trolley_radius_m + 0.1);
+        // Two trolleys on neighbouring spots keep the trolley margin between their footprints.
+        let spacing = cfg.spot_spacing_m.max(bay_spacing_m(&map.trolley));
         let mut taken: Vec<Point2<Real>> = Vec::new();
         // Waiting spots stand as far apart as parking spots: room to pass between them.
-        let grid = Vector2::repeat((2.0 * map.trolley_radius_m + LOT_PASS_M).max(spacing));
+        let grid = Vector2::repeat((2.0 * map.trolley.radius_m + LOT_PASS_M).max(spacing));
         let spots = |center: Point2<Real>, n: usize, taken: &mut Vec<Point2<Real>>| {
             let out = spots_near(&world, center, n, grid, spacing, &allowed, taken, false);
             taken.extend(out.iter().copied());
@@ -221,7 +253,7 @@ impl MapState {
         // in a row: a row of trolleys 1 m apart is a wall the field cannot see round, and a
         // trolley cutting across it to a spot beyond stuck there (measured: 300 s in a
         // 30-trolley run).
-        let lot_grid = Vector2::new(2.0 * map.trolley_radius_m + LOT_PASS_M, spacing);
+        let lot_grid = Vector2::new(2.0 * map.trolley.radius_m + LOT_PASS_M, spacing);
         let lots = |center: Point2<Real>, n: usize, taken: &mut Vec<Point2<Real>>| {
             let out = spots_near(&world, center, n, lot_grid, spacing, &allowed, taken, true);
             taken.extend(out.iter().copied());
@@ -286,8 +318,10 @@ impl MapState {
         if aisles.is_empty() {
             aisles = bay.clone();
         }
+        room_for_trolleys(&world, &map, cfg, (&bay, &tills, &pickup))?;
         Ok(Self {
             version,
+            profile,
             map,
             world,
             through,
@@ -313,6 +347,108 @@ impl MapState {
     pub fn till(&self, id: TillId) -> Option<&TillGeom> {
         (id as usize).checked_sub(1).and_then(|i| self.tills.get(i))
     }
+}
+
+/// Whether the trolleys fit the floor with the room their profile keeps (`need`: radius, shelf
+/// margin and the pose's uncertainty, from every fixture and wall). Else the profile cannot work
+/// on this floor: 422, naming the margin and the place.
+/// * A trolley keeping its margin must come within its tolerance of every till's stop and
+///   queue slot. A point's clearance grows at most as fast as the point moves, so a place with
+///   less than `need − tolerance` has no point within the tolerance the trolley may stand on.
+/// * Two trolleys on neighbouring places of a queue (the stop, slot 1, slot 2, …) must keep
+///   their margin from each other, as the planner makes them.
+/// * From the trolley bay the route guide (on the floor inflated by radius and shelf margin)
+///   must reach every till's stop and queue slots and the pickup bay.
+fn room_for_trolleys(
+    world: &StaticWorld,
+    map: &StoreMap,
+    cfg: &FleetConfig,
+    places: (&[Point2<Real>], &[TillGeom], &[Point2<Real>]),
+) -> Result<(), FleetError> {
+    let (bay, tills, pickup) = places;
+    let p = map.trolley;
+    let r = p.radius_m;
+    let need = r + p.shelf_margin_m + POSE_SIGMA_K * p.pose_sigma_m;
+    for t in tills {
+        let stop = std::iter::once((t.stop, cfg.stop_tolerance_m, format!("{}'s stop", t.name)));
+        let slots = t.slots.iter().enumerate().map(|(k, &s)| {
+            let what = format!("queue slot {} of {}", k + 1, t.name);
+            (s, cfg.slot_tolerance_m, what)
+        });
+        for (at, tolerance, what) in stop.chain(slots) {
+            let room = world.clearance_exact(at) + r;
+            if room + tolerance < need {
+                return Err(FleetError::Map(MapError::Profile {
+                    field: "trolley.shelf_margin_m",
+                    reason: format!(
+                        "{what} is {room:.2} m from the nearest fixture or wall; with a \
+                         footprint radius of {r} m, this margin and the pose's uncertainty a \
+                         trolley keeps {need:.2} m and so never comes within {tolerance} m of it"
+                    ),
+                }));
+            }
+        }
+    }
+    // Both trolleys' poses are uncertain: the margin grows by both (as the planner keeps it).
+    let apart = 2.0 * r + p.trolley_margin_m + 2.0 * POSE_SIGMA_K * p.pose_sigma_m;
+    for t in tills {
+        let mut places = std::iter::once(t.stop).chain(t.slots.iter().copied());
+        let Some(mut ahead) = places.next() else {
+            continue;
+        };
+        for (k, at) in places.enumerate() {
+            let d = (at - ahead).norm();
+            if d < apart {
+                let before = if k == 0 {
+                    "the stop".to_owned()
+                } else {
+                    format!("slot {k}")
+                };
+                return Err(FleetError::Map(MapError::Profile {
+                    field: "trolley.trolley_margin_m",
+                    reason: format!(
+                        "queue slot {} of {} is {d:.2} m from {before}; two trolleys with a \
+                         footprint radius of {r} m keeping this margin and the pose's \
+                         uncertainty need {apart:.2} m",
+                        k + 1,
+                        t.name
+                    ),
+                }));
+            }
+            ahead = at;
+        }
+    }
+    let Some(&from) = bay.first() else {
+        return Ok(());
+    };
+    let unreachable = |what: String| {
+        FleetError::Map(MapError::Profile {
+            field: "trolley.shelf_margin_m",
+            reason: format!(
+                "with a footprint radius of {r} m, this margin and the pose's uncertainty a \
+                 trolley needs passages {w:.2} m wide, and none leads from the trolley bay to \
+                 {what}",
+                w = 2.0 * need,
+            ),
+        })
+    };
+    let reach = |to: Point2<Real>| {
+        world.clearance_exact(to) >= 0.0 && world.route().route(world, from, to).is_some()
+    };
+    for t in tills {
+        if !reach(t.stop) {
+            return Err(unreachable(format!("{}'s stop", t.name)));
+        }
+        if let Some(k) = t.slots.iter().position(|&s| !reach(s)) {
+            return Err(unreachable(format!("queue slot {} of {}", k + 1, t.name)));
+        }
+    }
+    if let Some(&to) = pickup.first()
+        && !reach(to)
+    {
+        return Err(unreachable("the pickup bay".into()));
+    }
+    Ok(())
 }
 
 /// How far past the centre of a lane's last slot its gate lies, beyond the trolley's radius [m].
@@ -1126,5 +1262,130 @@ mod tests {
         assert!(people.all(later, 1.0).is_empty());
         people.prune(later);
         assert!(people.by_source.read().unwrap().is_empty());
+    }
+
+    /// Issue 13: no two bay spots are so close that two trolleys parked on them would come
+    /// closer than the trolley margin, with the demo's trolleys and with fat ones that keep a
+    /// wide margin; and every spot is clear of the shelves and walls.
+    #[test]
+    fn issue_13_parked_trolleys_never_overlap() {
+        let fat = FleetConfig {
+            trolley: super::super::config::TrolleyOverride {
+                radius_m: Some(0.35),
+                trolley_margin_m: Some(0.5),
+                ..Default::default()
+            },
+            ..FleetConfig::default()
+        };
+        for cfg in [FleetConfig::default(), fat] {
+            let m = MapState::prepare(demo_store(), 1, &cfg).unwrap();
+            let p = m.map.trolley;
+            assert!(m.bay.len() >= 20, "{} spots", m.bay.len());
+            for (i, a) in m.bay.iter().enumerate() {
+                assert!(
+                    m.world.clearance_exact(*a) >= 0.0,
+                    "spot {i} {a:?} in a fixture"
+                );
+                for b in &m.bay[i + 1..] {
+                    let gap = (a - b).norm() - 2.0 * p.radius_m;
+                    assert!(
+                        gap >= p.trolley_margin_m - 1e-3,
+                        "spots {a:?} {b:?}: {gap} m between two parked trolleys"
+                    );
+                }
+            }
+            assert!(bay_spacing_m(&p) >= 2.0 * p.radius_m + p.trolley_margin_m);
+        }
+    }
+
+    #[test]
+    fn issue_11_the_settings_override_the_maps_profile_field_by_field() {
+        let map = demo_store();
+        let cfg = FleetConfig {
+            trolley: super::super::config::TrolleyOverride {
+                radius_m: Some(0.3),
+                max_speed_mps: Some(0.6),
+                shelf_margin_m: Some(0.05),
+                pose_latency_ms: Some(400),
+                ..Default::default()
+            },
+            ..FleetConfig::default()
+        };
+        let m = MapState::prepare(map.clone(), 1, &cfg).unwrap();
+        assert_eq!(m.map.trolley.radius_m, 0.3);
+        assert_eq!(m.map.trolley.max_speed_mps, 0.6);
+        assert_eq!(m.map.trolley.brake_mps2, map.trolley.brake_mps2);
+        assert_eq!(m.map.trolley.person_margin_m, map.trolley.person_margin_m);
+        // What the planners get: the motion profile and the floor of the overridden trolley.
+        assert_eq!(m.profile, MotionProfile::of_trolleys(&m.map.trolley));
+        assert_eq!(m.profile.max_speed_mps, 0.6);
+        assert_eq!(m.profile.static_margin_m, 0.05);
+        assert!((m.profile.reaction_s - 0.4).abs() < 1e-6);
+        assert_eq!(m.world.radius_m(), 0.3);
+        assert_eq!(m.through.radius_m(), 0.3);
+        // Without settings, the map's own profile.
+        let m = MapState::prepare(map.clone(), 1, &FleetConfig::default()).unwrap();
+        assert_eq!(m.map.trolley, map.trolley);
+        assert_eq!(m.world.radius_m(), map.trolley.radius_m);
+    }
+
+    /// The field and reason of a profile `prepare` refuses.
+    fn refusal(map: StoreMap) -> (&'static str, String) {
+        match MapState::prepare(map, 1, &FleetConfig::default()) {
+            Err(FleetError::Map(MapError::Profile { field, reason })) => (field, reason),
+            other => panic!("{:?}", other.map(|m| m.map.trolley)),
+        }
+    }
+
+    #[test]
+    fn issue_11_a_shelf_margin_the_floor_has_no_room_for_is_refused_naming_it() {
+        // Till stops stand 0.70 m from their counters: a trolley keeping 0.25 + 0.70 + 2·0.02
+        // from them comes within 0.29 m of its stop, inside the stop tolerance of 0.3 m.
+        let mut map = demo_store();
+        map.trolley.shelf_margin_m = 0.70;
+        MapState::prepare(map.clone(), 1, &FleetConfig::default()).unwrap();
+        map.trolley.shelf_margin_m = 0.75;
+        let (field, reason) = refusal(map.clone());
+        assert_eq!(field, "trolley.shelf_margin_m");
+        assert!(reason.contains("Till 1's stop is 0.70 m"), "{reason}");
+        // The pose's uncertainty counts too: 0.25 + 0.70 + 2·0.05 > 0.70 + 0.3.
+        map.trolley.shelf_margin_m = 0.70;
+        map.trolley.pose_sigma_m = 0.05;
+        assert_eq!(refusal(map.clone()).0, "trolley.shelf_margin_m");
+        // With a wider tolerance at the stop, the aisle of 2.5 m between the shelves and the
+        // mouths of lanes 1 and 3 is what a margin of 1.0 m (2.58 m wide) cannot pass.
+        let mut map = demo_store();
+        map.trolley.shelf_margin_m = 1.0;
+        let cfg = FleetConfig {
+            stop_tolerance_m: 2.0,
+            slot_tolerance_m: 2.0,
+            ..FleetConfig::default()
+        };
+        match MapState::prepare(map, 1, &cfg) {
+            Err(FleetError::Map(MapError::Profile { field, reason })) => {
+                assert_eq!(field, "trolley.shelf_margin_m");
+                assert!(reason.contains("2.58 m wide"), "{reason}");
+                assert!(
+                    reason.contains("none leads from the trolley bay"),
+                    "{reason}"
+                );
+            }
+            other => panic!("{:?}", other.map(|m| m.map.trolley)),
+        }
+    }
+
+    #[test]
+    fn issue_11_a_trolley_margin_wider_than_a_queue_leaves_is_refused_naming_it() {
+        // Demo slots are 1.5 m apart: 2·0.25 + 0.90 + 2·2·0.02 = 1.48 fits.
+        let mut map = demo_store();
+        map.trolley.trolley_margin_m = 0.90;
+        MapState::prepare(map.clone(), 1, &FleetConfig::default()).unwrap();
+        map.trolley.trolley_margin_m = 1.0;
+        let (field, reason) = refusal(map);
+        assert_eq!(field, "trolley.trolley_margin_m");
+        assert!(
+            reason.contains("queue slot 2 of Till 1") && reason.contains("1.50 m from slot 1"),
+            "{reason}"
+        );
     }
 }

@@ -1,7 +1,9 @@
 //! One error type for every handler, answered as `application/problem+json` (RFC 9457).
 //!
-//! Owns the mapping from failure to HTTP status. 5xx bodies never carry internal text: the
-//! error is logged once, here, and the client sees only the status's canonical reason.
+//! Owns the mapping from failure to HTTP status: each variant's here, each runtime service's
+//! error's in the sibling `error_map` (one `From` impl per error type). 5xx bodies never carry
+//! internal text: the error is logged once, here, and the client sees only the status's
+//! canonical reason.
 
 use axum::Json;
 use axum::http::StatusCode;

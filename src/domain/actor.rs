@@ -1,0 +1,64 @@
+//! Who did something: a cashier by username, a device by id and role, or the demo's simulated
+//! cashier. Recorded with the act (a payment's `paid` log entry) and shown on the receipt.
+//!
+//! Owns: [`Actor`], its JSON and its one-line text. Pure: the HTTP layer makes it from the
+//! authenticated caller; nothing here knows tokens or sessions.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+/// Who did it. JSON: tagged by `kind`: `{"kind":"cashier","username":"anna"}`,
+/// `{"kind":"device","device_id":3,"role":"admin"}`, `{"kind":"simulated"}`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Actor {
+    /// A cashier logged in with a password.
+    Cashier {
+        /// The cashier account's username.
+        username: String,
+    },
+    /// A device token (admin, cashier, scanner or trolley role).
+    Device {
+        /// The device's id.
+        device_id: i64,
+        /// Its role (`admin`, `cashier`, …).
+        role: String,
+    },
+    /// The demo's simulated cashier (`TILLWAY_SIM_CASHIER`).
+    Simulated,
+}
+
+impl fmt::Display for Actor {
+    /// `anna`, `admin device 3`, `simulated cashier`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Actor::Cashier { username } => f.write_str(username),
+            Actor::Device { device_id, role } => write!(f, "{role} device {device_id}"),
+            Actor::Simulated => f.write_str("simulated cashier"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_is_tagged_by_kind() {
+        let a = Actor::Device {
+            device_id: 3,
+            role: "admin".into(),
+        };
+        let j = serde_json::to_value(&a).unwrap();
+        assert_eq!(
+            j,
+            serde_json::json!({"kind": "device", "device_id": 3, "role": "admin"})
+        );
+        assert_eq!(serde_json::from_value::<Actor>(j).unwrap(), a);
+        let c: Actor = serde_json::from_str(r#"{"kind":"cashier","username":"anna"}"#).unwrap();
+        assert_eq!(c.to_string(), "anna");
+        assert_eq!(a.to_string(), "admin device 3");
+        assert_eq!(Actor::Simulated.to_string(), "simulated cashier");
+    }
+}

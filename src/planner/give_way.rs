@@ -1,0 +1,545 @@
+//! Giving way to people: when someone walks down the trolley's way towards it, the trolley
+//! pulls over (or backs off) to a refuge out of their path, stands there until they are by,
+//! and goes on.
+//!
+//! PURE. The braking envelope of the safety layer keeps a trolley from running into anyone,
+//! but it only looks one braking horizon ahead and one step at a time: in an aisle too narrow
+//! to pass a person, stopping there is all it can do, and the person walks on into it. A
+//! refuge is chosen far enough ahead of time instead: a place the trolley can reach before
+//! the person gets there, along a way that keeps the margins from them, and out of the
+//! corridor they sweep for as long as they are predicted.
+//!
+//! People walk on at the velocity they have now (a sensed velocity: nothing better is known).
+//! Only people coming *against* the trolley's direction of travel are given way to: a person
+//! walking ahead in the same direction is followed (the braking envelope slows the trolley to
+//! their pace), and one crossing is waited for.
+//!
+//! Rejected: a velocity obstacle over a long horizon alone (it finds no velocity that keeps
+//! the margin in a narrow aisle, only the least bad one, and it never backs out of the aisle
+//! in time); rebuilding the route graph with people as obstacles (milliseconds per tick, and a
+//! walking person is not where the graph puts them a second later).
+
+use nalgebra::{Point2, Vector2};
+
+use super::motion::MotionProfile;
+use super::scenario::ObstacleKind;
+use super::world::{MovingObstacle, StaticWorld};
+use crate::geometry::Real;
+
+/// A person is a threat while the trolley, going on along its way, would come this close to
+/// them within this time [s].
+pub const THREAT_HORIZON_S: Real = 4.0;
+/// A refuge must stay out of a threat's path for this long [s].
+pub const REFUGE_HORIZON_S: Real = 8.0;
+/// Slower than this a person counts as standing: no threat, the safety layer handles them
+/// [m/s].
+const WALKING_MPS: Real = 0.2;
+/// Coming against the trolley means a velocity at least this much opposed to its direction
+/// of travel (cosine: 120° or more apart) [–].
+const AGAINST_COS: Real = -0.5;
+/// Extra room a refuge keeps beyond the margins, for the trolley's own tolerance [m].
+const REFUGE_SLACK_M: Real = 0.1;
+/// Refuges are sought on rings of these radii round the trolley [m].
+const RINGS_M: [Real; 10] = [0.5, 0.8, 1.2, 1.6, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0];
+/// And this many directions on each ring.
+const RING_DIRECTIONS: usize = 16;
+/// A place beside a person's path is sought this much beyond what must be kept from it [m].
+const BESIDE_PATH_M: Real = 0.01;
+/// Time samples along a way [s].
+const SAMPLE_S: Real = 0.25;
+
+/// How far and how widely [`threatened`] looks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Look {
+    /// Whether to give way: people coming against the trolley within the margins over
+    /// `THREAT_HORIZON_S`.
+    Ahead,
+    /// Whether a trolley giving way must stay where it gives way: anyone walking, from any
+    /// direction (the way out of a refuge crosses the path of the people it let by), within the
+    /// margins and `REFUGE_SLACK_M` more over `REFUGE_HORIZON_S`. The longer look and the wider
+    /// berth keep it from leaving a refuge between two people coming down an aisle one after
+    /// the other, or while one is still passing it.
+    Leaving,
+}
+
+impl Look {
+    /// The horizon [s], the slack beyond the margins [m], and whether any direction counts.
+    fn reach(self) -> (Real, Real, bool) {
+        match self {
+            Self::Ahead => (THREAT_HORIZON_S, 0.0, false),
+            Self::Leaving => (REFUGE_HORIZON_S, REFUGE_SLACK_M, true),
+        }
+    }
+}
+
+/// The people the trolley must give way to on `way` (its position, then the route ahead),
+/// driving it as its body allows from velocity `v0` [m/s]: whether any comes within the margins,
+/// looking as `look` says.
+pub fn threatened(
+    profile: &MotionProfile,
+    view_moving: &[MovingObstacle],
+    radius_m: Real,
+    margin: impl Fn(ObstacleKind) -> Real,
+    way: &[Point2<Real>],
+    v0: Vector2<Real>,
+    look: Look,
+) -> bool {
+    let (horizon_s, slack_m, any_direction) = look.reach();
+    let timed = drive_along(profile, way, start_along(profile, way, v0), horizon_s);
+    view_moving.iter().any(|o| {
+        is_threat(
+            o,
+            &timed,
+            radius_m + margin(o.kind) + slack_m,
+            any_direction,
+        )
+    })
+}
+
+/// Whether `o` is a walking person coming against the trolley's way `timed` (sampled every
+/// `SAMPLE_S` from now; with `any_direction`, from any direction) and passing within `reach_m`
+/// of the trolley's centre plus its own bounding radius.
+fn is_threat(
+    o: &MovingObstacle,
+    timed: &[(Point2<Real>, Vector2<Real>)],
+    reach_m: Real,
+    any_direction: bool,
+) -> bool {
+    if o.kind != ObstacleKind::Person || o.velocity.norm() < WALKING_MPS {
+        return false;
+    }
+    let (c, bound) = o.bounding_circle_at(o.now);
+    let u = o.velocity;
+    let speed = u.norm();
+    timed.iter().enumerate().any(|(j, &(p, dir))| {
+        let t = j as Real * SAMPLE_S;
+        let against = any_direction || dir.dot(&u) <= AGAINST_COS * speed * dir.norm().max(1e-6);
+        against && (p - (c + u * t)).norm() < reach_m + bound
+    })
+}
+
+/// How the trolley sets off along `way` from velocity `v0`: at the speed it already has along
+/// the way's first leg [m/s], after the time it takes to brake off the rest of its velocity
+/// (going the other way, or sideways) [s]. A trolley still rushing into a refuge does not drive
+/// out of it at once.
+fn start_along(profile: &MotionProfile, way: &[Point2<Real>], v0: Vector2<Real>) -> (Real, Real) {
+    let dir = way
+        .windows(2)
+        .find_map(|w| (w[1] - w[0]).try_normalize(1e-6));
+    let Some(dir) = dir else {
+        return (0.0, 0.0);
+    };
+    let along = v0.dot(&dir).max(0.0);
+    let off = (v0 - dir * along).norm();
+    let delay = if profile.brake_mps2.is_finite() {
+        off / profile.brake_mps2
+    } else {
+        0.0
+    };
+    (along.min(profile.max_speed_mps), delay)
+}
+
+/// Where the trolley is (and which way it heads) every `SAMPLE_S` for `horizon_s` when it
+/// drives along the polyline `way` from its first point, standing for `start.1` seconds, then
+/// speeding up from `start.0` as its profile allows; it stands at the end of the way.
+fn drive_along(
+    profile: &MotionProfile,
+    way: &[Point2<Real>],
+    start: (Real, Real),
+    horizon_s: Real,
+) -> Vec<(Point2<Real>, Vector2<Real>)> {
+    let (v0, delay) = start;
+    let n = (horizon_s / SAMPLE_S).ceil() as usize;
+    let vmax = profile.max_speed_mps;
+    let a = profile.accel_mps2;
+    let t_acc = if a.is_finite() {
+        ((vmax - v0) / a).max(0.0)
+    } else {
+        0.0
+    };
+    let s_at = |t: Real| {
+        if t <= t_acc {
+            v0 * t + 0.5 * a * t * t
+        } else {
+            let s_acc = if a.is_finite() {
+                v0 * t_acc + 0.5 * a * t_acc * t_acc
+            } else {
+                0.0
+            };
+            s_acc + vmax * (t - t_acc)
+        }
+    };
+    let mut out = Vec::with_capacity(n + 1);
+    for j in 0..=n {
+        let t = (j as Real * SAMPLE_S - delay).max(0.0);
+        out.push(point_along(way, s_at(t)));
+    }
+    out
+}
+
+/// The point `s` metres along the polyline `way`, and its direction there (zero at its end).
+fn point_along(way: &[Point2<Real>], s: Real) -> (Point2<Real>, Vector2<Real>) {
+    let mut left = s;
+    for w in way.windows(2) {
+        let d = w[1] - w[0];
+        let len = d.norm();
+        if left <= len && len > 0.0 {
+            return (w[0] + d * (left / len), d / len);
+        }
+        left -= len;
+    }
+    (
+        way.last().copied().unwrap_or_else(Point2::origin),
+        Vector2::zeros(),
+    )
+}
+
+/// A place to give way at, and the way there (waypoints after the trolley's position).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refuge {
+    /// Where to stand [m].
+    pub at: Point2<Real>,
+    /// The way there, ending with `at` [m].
+    pub route: Vec<Point2<Real>>,
+}
+
+/// The best refuge from the people coming against the trolley at `here` (heading along
+/// `way`): a place with room to stand, out of every such person's path for
+/// `REFUGE_HORIZON_S`, reached (straight, or by the route guide) before they get near, along
+/// a way that keeps the margins from them. Of those, the one that costs least: the time to
+/// get there plus the straight distance left from there to `goal` at top speed. `None` when
+/// there is none (the safety layer then does what it can).
+///
+/// The people counted are those coming against the trolley within `REFUGE_HORIZON_S`, not
+/// only the first: a refuge from the first person that stands in the path of the one behind
+/// is no refuge. Places are sought on rings round the trolley and, because in an aisle barely
+/// wide enough the only room is a band a few centimetres wide beside a person's path, also
+/// just beside each person's path, level with the trolley and a little ahead of and behind it.
+/// A refuge keeps `REFUGE_SLACK_M` beyond the margins when one does; else the margins alone.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one call site, every input a plain value"
+)]
+pub fn find_refuge(
+    profile: &MotionProfile,
+    world: &StaticWorld,
+    moving: &[MovingObstacle],
+    margin: impl Fn(ObstacleKind) -> Real,
+    static_margin_m: Real,
+    here: Point2<Real>,
+    way: &[Point2<Real>],
+    v0: Vector2<Real>,
+    goal: Point2<Real>,
+) -> Option<Refuge> {
+    let r = world.radius_m();
+    let timed = drive_along(
+        profile,
+        way,
+        start_along(profile, way, v0),
+        REFUGE_HORIZON_S,
+    );
+    let threats: Vec<&MovingObstacle> = moving
+        .iter()
+        .filter(|o| is_threat(o, &timed, r + margin(o.kind), false))
+        .collect();
+    if threats.is_empty() {
+        return None;
+    }
+    [REFUGE_SLACK_M, 0.0].into_iter().find_map(|slack| {
+        let candidates = refuge_candidates(&threats, here, way, |o| {
+            r + o.bounding_circle_at(o.now).1 + margin(o.kind) + slack
+        });
+        best_refuge(
+            profile,
+            world,
+            &threats,
+            &margin,
+            static_margin_m,
+            here,
+            v0,
+            goal,
+            slack,
+            &candidates,
+        )
+    })
+}
+
+/// Where a refuge may be: on rings round `here`, and beside each threat's path at `keep(o)`
+/// from it, level with points of `way` from 2 m behind the trolley to 2 m ahead.
+fn refuge_candidates(
+    threats: &[&MovingObstacle],
+    here: Point2<Real>,
+    way: &[Point2<Real>],
+    keep: impl Fn(&MovingObstacle) -> Real,
+) -> Vec<Point2<Real>> {
+    let mut out = Vec::with_capacity(RINGS_M.len() * RING_DIRECTIONS + threats.len() * 18);
+    for &rho in &RINGS_M {
+        for k in 0..RING_DIRECTIONS {
+            let a = k as Real * std::f32::consts::TAU / RING_DIRECTIONS as Real;
+            out.push(here + Vector2::new(a.cos(), a.sin()) * rho);
+        }
+    }
+    let ahead = way
+        .get(1)
+        .and_then(|&p| (p - here).try_normalize(1e-6))
+        .unwrap_or_else(Vector2::zeros);
+    for o in threats {
+        let Some(u) = o.velocity.try_normalize(1e-6) else {
+            continue;
+        };
+        let (c, _) = o.bounding_circle_at(o.now);
+        let n = Vector2::new(-u.y, u.x);
+        let d = keep(o) + BESIDE_PATH_M;
+        for s in [-2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0, 4.0] {
+            let level = here + ahead * s;
+            // The point of the path level with `level`, then out to either side.
+            let on_path = c + u * (level - c).dot(&u);
+            out.push(on_path + n * d);
+            out.push(on_path - n * d);
+        }
+    }
+    out
+}
+
+/// The cheapest of `candidates` that is a refuge from `threats` keeping `slack_m` beyond the
+/// margins (see [`find_refuge`]).
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one call site, every input a plain value"
+)]
+fn best_refuge(
+    profile: &MotionProfile,
+    world: &StaticWorld,
+    threats: &[&MovingObstacle],
+    margin: &impl Fn(ObstacleKind) -> Real,
+    static_margin_m: Real,
+    here: Point2<Real>,
+    v0: Vector2<Real>,
+    goal: Point2<Real>,
+    slack_m: Real,
+    candidates: &[Point2<Real>],
+) -> Option<Refuge> {
+    let r = world.radius_m();
+    let clear_of_paths = |q: Point2<Real>| {
+        threats.iter().all(|o| {
+            let (c, bound) = o.bounding_circle_at(o.now);
+            let end = c + o.velocity * REFUGE_HORIZON_S;
+            segment_distance(q, c, end) >= r + bound + margin(o.kind) + slack_m
+        })
+    };
+    let need = r + static_margin_m;
+    let mut best: Option<(Real, Refuge)> = None;
+    for &q in candidates {
+        if world.clearance_near(q) < static_margin_m + slack_m || !clear_of_paths(q) {
+            continue;
+        }
+        let route = if world.segment_clear(here, q, need) {
+            vec![q]
+        } else {
+            match world.route().route(world, here, q) {
+                Some(route) => route,
+                None => continue,
+            }
+        };
+        let mut way = Vec::with_capacity(route.len() + 1);
+        way.push(here);
+        way.extend_from_slice(&route);
+        let length: Real = way.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        let start = start_along(profile, &way, v0);
+        let t = start.1 + travel_time_s(profile, length, start.0);
+        let cost = t + (goal - q).norm() / profile.max_speed_mps;
+        if best.as_ref().is_some_and(|(c, _)| *c <= cost) {
+            continue;
+        }
+        // On the way there, the trolley keeps its margins from every threat.
+        let timed = drive_along(profile, &way, start, t + SAMPLE_S);
+        let safe = threats.iter().all(|o| {
+            let (c, bound) = o.bounding_circle_at(o.now);
+            let keep = r + bound + margin(o.kind);
+            timed
+                .iter()
+                .enumerate()
+                .all(|(j, (p, _))| (p - (c + o.velocity * (j as Real * SAMPLE_S))).norm() >= keep)
+        });
+        if safe {
+            best = Some((cost, Refuge { at: q, route }));
+        }
+    }
+    best.map(|(_, refuge)| refuge)
+}
+
+/// Whether a trolley standing at `at` stays out of the path of every walking person for
+/// `REFUGE_HORIZON_S`, margins kept.
+pub fn refuge_holds(
+    moving: &[MovingObstacle],
+    at: Point2<Real>,
+    radius_m: Real,
+    margin: impl Fn(ObstacleKind) -> Real,
+) -> bool {
+    moving
+        .iter()
+        .filter(|o| o.kind == ObstacleKind::Person && o.velocity.norm() >= WALKING_MPS)
+        .all(|o| {
+            let (c, bound) = o.bounding_circle_at(o.now);
+            let end = c + o.velocity * REFUGE_HORIZON_S;
+            segment_distance(at, c, end) >= radius_m + bound + margin(o.kind)
+        })
+}
+
+/// How long driving `length_m` takes from speed `v0`, speeding up to the top speed and
+/// braking to a stop at the end, as the profile allows [s] (a turn back costs the braking
+/// first; counted as if the way were straight on, which it is not: a lower bound).
+fn travel_time_s(profile: &MotionProfile, length_m: Real, v0: Real) -> Real {
+    let vmax = profile.max_speed_mps;
+    let (a, b) = (profile.accel_mps2, profile.brake_mps2);
+    if !a.is_finite() || !b.is_finite() {
+        return length_m / vmax;
+    }
+    // Accelerate to v_peak ≤ v_max, then brake: d = (v_p² − v0²)/(2a) + v_p²/(2b).
+    let v_full = ((length_m + v0 * v0 / (2.0 * a)) / (1.0 / (2.0 * a) + 1.0 / (2.0 * b))).sqrt();
+    if v_full <= vmax {
+        (v_full - v0).max(0.0) / a + v_full / b
+    } else {
+        let d_acc = (vmax * vmax - v0 * v0) / (2.0 * a);
+        let d_brake = vmax * vmax / (2.0 * b);
+        (vmax - v0) / a + vmax / b + (length_m - d_acc - d_brake).max(0.0) / vmax
+    }
+}
+
+/// Distance from `p` to the segment `ab` [m].
+fn segment_distance(p: Point2<Real>, a: Point2<Real>, b: Point2<Real>) -> Real {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    let t = if len2 > 0.0 {
+        ((p - a).dot(&ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + ab * t)).norm()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::shape::Obstacle;
+    use crate::planner::PlannerConfig;
+
+    fn profile() -> MotionProfile {
+        MotionProfile {
+            accel_mps2: 1.5,
+            brake_mps2: 1.5,
+            ..MotionProfile::ideal(1.2)
+        }
+    }
+
+    fn person(x: Real, y: Real, vx: Real) -> MovingObstacle {
+        let shape = Obstacle::circle([x, y], 0.3).unwrap();
+        MovingObstacle::sensed(shape, Vector2::new(vx, 0.0), ObstacleKind::Person, 0.1)
+    }
+
+    #[test]
+    fn only_people_coming_against_the_trolley_are_threats() {
+        let way = [Point2::new(0.0, 0.0), Point2::new(10.0, 0.0)];
+        let margin = |_| 0.1;
+        let p = profile();
+        assert!(threatened(
+            &p,
+            &[person(6.0, 0.0, -1.2)],
+            0.25,
+            margin,
+            &way,
+            Vector2::zeros(),
+            Look::Ahead
+        ));
+        // The same person walking ahead, or standing: no.
+        assert!(!threatened(
+            &p,
+            &[person(6.0, 0.0, 0.8)],
+            0.25,
+            margin,
+            &way,
+            Vector2::zeros(),
+            Look::Ahead
+        ));
+        assert!(!threatened(
+            &p,
+            &[person(6.0, 0.0, 0.0)],
+            0.25,
+            margin,
+            &way,
+            Vector2::zeros(),
+            Look::Ahead
+        ));
+        // Coming against it two metres to the side: no.
+        assert!(!threatened(
+            &p,
+            &[person(6.0, 2.0, -1.2)],
+            0.25,
+            margin,
+            &way,
+            Vector2::zeros(),
+            Look::Ahead
+        ));
+        // Far off: not within the horizon.
+        assert!(!threatened(
+            &p,
+            &[person(60.0, 0.0, -1.2)],
+            0.25,
+            margin,
+            &way,
+            Vector2::zeros(),
+            Look::Ahead
+        ));
+    }
+
+    #[test]
+    fn in_a_narrow_aisle_the_refuge_is_its_side_gap() {
+        // An aisle 1.5 m wide (y 3–4.5) from x 3 to 18, with a gap in its south side at
+        // x 9.6–11.4; a person comes down it at 1.3 m/s.
+        let obstacles = vec![
+            Obstacle::rect(3.0, 2.0, 9.6, 3.0).unwrap(),
+            Obstacle::rect(11.4, 2.0, 18.0, 3.0).unwrap(),
+            Obstacle::rect(3.0, 4.5, 18.0, 5.5).unwrap(),
+        ];
+        let cfg = PlannerConfig::default();
+        let world = StaticWorld::new(
+            Point2::new(0.0, 0.0),
+            Point2::new(24.0, 7.5),
+            obstacles,
+            0.25,
+            &cfg,
+        );
+        let here = Point2::new(7.0, 3.75);
+        let goal = Point2::new(21.0, 3.75);
+        let way = [here, goal];
+        let people = [person(16.0, 3.75, -1.3)];
+        let refuge = find_refuge(
+            &profile(),
+            &world,
+            &people,
+            |_| 0.08,
+            0.05,
+            here,
+            &way,
+            Vector2::new(1.2, 0.0),
+            goal,
+        )
+        .expect("a refuge");
+        // In the gap's mouth or deeper, out of the person's path by the margins and the slack:
+        // 3.75 − (0.25 + 0.3 + 0.08 + 0.1) = 3.02.
+        assert!(
+            refuge.at.y <= 3.02 && (9.6..11.4).contains(&refuge.at.x),
+            "{refuge:?}"
+        );
+    }
+
+    #[test]
+    fn travel_time_speeds_up_and_brakes() {
+        let p = profile();
+        // 1.2 m/s from rest at 1.5 m/s²: 0.8 s and 0.48 m up, the same down; 10 m in
+        // 1.6 s + (10 − 0.96)/1.2 s = 9.133 s.
+        assert!((travel_time_s(&p, 10.0, 0.0) - 9.133).abs() < 1e-3);
+        // Short: never reaching the top speed; 0.24 m: up to 0.6 m/s and down, 0.8 s.
+        assert!((travel_time_s(&p, 0.24, 0.0) - 0.8).abs() < 1e-3);
+    }
+}
