@@ -118,37 +118,67 @@ fn is_threat(
     })
 }
 
-/// How the trolley sets off along `way` from velocity `v0`: at the speed it already has along
-/// the way's first leg [m/s], after the time it takes to brake off the rest of its velocity
-/// (going the other way, or sideways) [s]. A trolley still rushing into a refuge does not drive
-/// out of it at once.
-fn start_along(profile: &MotionProfile, way: &[Point2<Real>], v0: Vector2<Real>) -> (Real, Real) {
+/// How the trolley sets off along a way from velocity `v0`: see [`start_along`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Start {
+    /// The speed it already has along the way's first leg [m/s].
+    speed_mps: Real,
+    /// The time it takes to brake off the rest of its velocity (going the other way, or
+    /// sideways) before it drives along the way [s].
+    delay_s: Real,
+    /// That rest of its velocity [m/s]: while braking it off, the trolley drifts this way.
+    off_mps: Vector2<Real>,
+}
+
+/// How the trolley sets off along `way` from velocity `v0`. A trolley still rushing into a
+/// refuge does not drive out of it at once: it first brakes off the velocity that is not
+/// along the way, drifting on with it meanwhile.
+fn start_along(profile: &MotionProfile, way: &[Point2<Real>], v0: Vector2<Real>) -> Start {
     let dir = way
         .windows(2)
         .find_map(|w| (w[1] - w[0]).try_normalize(1e-6));
     let Some(dir) = dir else {
-        return (0.0, 0.0);
+        return Start {
+            speed_mps: 0.0,
+            delay_s: 0.0,
+            off_mps: Vector2::zeros(),
+        };
     };
     let along = v0.dot(&dir).max(0.0);
-    let off = (v0 - dir * along).norm();
-    let delay = if profile.brake_mps2.is_finite() {
-        off / profile.brake_mps2
+    let off = v0 - dir * along;
+    let delay_s = if profile.brake_mps2.is_finite() {
+        off.norm() / profile.brake_mps2
     } else {
         0.0
     };
-    (along.min(profile.max_speed_mps), delay)
+    Start {
+        speed_mps: along.min(profile.max_speed_mps),
+        delay_s,
+        off_mps: off,
+    }
+}
+
+/// How far the trolley has drifted `t_s` into braking off `start.off_mps` [m].
+fn drift(profile: &MotionProfile, start: &Start, t_s: Real) -> Vector2<Real> {
+    let t = t_s.min(start.delay_s);
+    if t <= 0.0 || !profile.brake_mps2.is_finite() {
+        return Vector2::zeros();
+    }
+    let off = start.off_mps.norm();
+    start.off_mps * ((off * t - 0.5 * profile.brake_mps2 * t * t) / off)
 }
 
 /// Where the trolley is (and which way it heads) every `SAMPLE_S` for `horizon_s` when it
-/// drives along the polyline `way` from its first point, standing for `start.1` seconds, then
-/// speeding up from `start.0` as its profile allows; it stands at the end of the way.
+/// drives along the polyline `way` from its first point: braking off the velocity that is not
+/// along the way for `start.delay_s` (and drifting with it), then speeding up from
+/// `start.speed_mps` as its profile allows; it stands at the end of the way.
 fn drive_along(
     profile: &MotionProfile,
     way: &[Point2<Real>],
-    start: (Real, Real),
+    start: Start,
     horizon_s: Real,
 ) -> Vec<(Point2<Real>, Vector2<Real>)> {
-    let (v0, delay) = start;
+    let (v0, delay) = (start.speed_mps, start.delay_s);
     let n = (horizon_s / SAMPLE_S).ceil() as usize;
     let vmax = profile.max_speed_mps;
     let a = profile.accel_mps2;
@@ -171,8 +201,9 @@ fn drive_along(
     };
     let mut out = Vec::with_capacity(n + 1);
     for j in 0..=n {
-        let t = (j as Real * SAMPLE_S - delay).max(0.0);
-        out.push(point_along(way, s_at(t)));
+        let t_all = j as Real * SAMPLE_S;
+        let (p, dir) = point_along(way, s_at((t_all - delay).max(0.0)));
+        out.push((p + drift(profile, &start, t_all), dir));
     }
     out
 }
@@ -346,7 +377,7 @@ fn best_refuge(
         way.extend_from_slice(&route);
         let length: Real = way.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
         let start = start_along(profile, &way, v0);
-        let t = start.1 + travel_time_s(profile, length, start.0);
+        let t = start.delay_s + travel_time_s(profile, length, start.speed_mps);
         let cost = t + (goal - q).norm() / profile.max_speed_mps;
         if best.as_ref().is_some_and(|(c, _)| *c <= cost) {
             continue;
@@ -531,6 +562,28 @@ mod tests {
             refuge.at.y <= 3.02 && (9.6..11.4).contains(&refuge.at.x),
             "{refuge:?}"
         );
+    }
+
+    #[test]
+    fn a_trolley_still_moving_the_other_way_drifts_on_before_it_turns() {
+        // Heading down at 0.75 m/s, told to go up: it brakes for 0.5 s at 1.5 m/s², drifting
+        // 0.1875 m on down, and only then drives up from there. A refuge just behind it is
+        // reached by way of that overshoot, not straight.
+        let p = profile();
+        let way = [Point2::new(0.0, 0.0), Point2::new(0.0, 1.0)];
+        let start = start_along(&p, &way, Vector2::new(0.0, -0.75));
+        assert!((start.delay_s - 0.5).abs() < 1e-6, "{start:?}");
+        assert_eq!(start.speed_mps, 0.0);
+        let timed = drive_along(&p, &way, start, 1.0);
+        // Samples every 0.25 s: 0, 0.25, 0.5 (the turn), 0.75, 1.0.
+        assert!((timed[1].0.y - -(0.75 * 0.25 - 0.75 * 0.25 * 0.25)).abs() < 1e-5);
+        assert!((timed[2].0.y - -0.1875).abs() < 1e-5, "{timed:?}");
+        // A quarter second into driving up: 0.5·1.5·0.25² = 0.047 m up from the overshoot.
+        assert!(
+            (timed[3].0.y - (-0.1875 + 0.046875)).abs() < 1e-5,
+            "{timed:?}"
+        );
+        assert!(timed.iter().all(|(q, _)| q.x.abs() < 1e-6));
     }
 
     #[test]
