@@ -39,6 +39,10 @@ const WALKING_MPS: Real = 0.2;
 const AGAINST_COS: Real = -0.5;
 /// Extra room a refuge keeps beyond the margins, for the trolley's own tolerance [m].
 const REFUGE_SLACK_M: Real = 0.1;
+/// Where no refuge keeps `REFUGE_SLACK_M`, the slacks tried next, widest first [m]. A refuge
+/// is reached within its slack (`Refuge::tolerance_m`), so the trolley standing anywhere it
+/// counts as there keeps the margins.
+const REFUGE_SLACKS_M: [Real; 3] = [REFUGE_SLACK_M, 0.05, 0.02];
 /// Refuges are sought on rings of these radii round the trolley [m].
 const RINGS_M: [Real; 10] = [0.5, 0.8, 1.2, 1.6, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0];
 /// And this many directions on each ring.
@@ -232,6 +236,9 @@ pub struct Refuge {
     pub at: Point2<Real>,
     /// The way there, ending with `at` [m].
     pub route: Vec<Point2<Real>>,
+    /// How near `at` the trolley must come to be there [m]: the slack the refuge keeps beyond
+    /// the margins, so that anywhere within it the margins hold.
+    pub tolerance_m: Real,
 }
 
 /// The best refuge from the people coming against the trolley at `here` (heading along
@@ -246,7 +253,8 @@ pub struct Refuge {
 /// is no refuge. Places are sought on rings round the trolley and, because in an aisle barely
 /// wide enough the only room is a band a few centimetres wide beside a person's path, also
 /// just beside each person's path, level with the trolley and a little ahead of and behind it.
-/// A refuge keeps `REFUGE_SLACK_M` beyond the margins when one does; else the margins alone.
+/// A refuge keeps `REFUGE_SLACK_M` beyond the margins when one does; else the widest of the
+/// smaller `REFUGE_SLACKS_M` one keeps, and it is reached within that slack.
 #[expect(
     clippy::too_many_arguments,
     reason = "one call site, every input a plain value"
@@ -276,7 +284,7 @@ pub fn find_refuge(
     if threats.is_empty() {
         return None;
     }
-    [REFUGE_SLACK_M, 0.0].into_iter().find_map(|slack| {
+    REFUGE_SLACKS_M.into_iter().find_map(|slack| {
         let candidates = refuge_candidates(&threats, here, way, |o| {
             r + o.bounding_circle_at(o.now).1 + margin(o.kind) + slack
         });
@@ -393,7 +401,12 @@ fn best_refuge(
                 .all(|(j, (p, _))| (p - (c + o.velocity * (j as Real * SAMPLE_S))).norm() >= keep)
         });
         if safe {
-            best = Some((cost, Refuge { at: q, route }));
+            let refuge = Refuge {
+                at: q,
+                route,
+                tolerance_m: slack_m,
+            };
+            best = Some((cost, refuge));
         }
     }
     best.map(|(_, refuge)| refuge)

@@ -29,9 +29,6 @@ const WAYPOINT_HIT_M: Real = 1e-3;
 /// the braking horizon (exactly, piece by piece, for discs).
 const HORIZON_SAMPLES: usize = 4;
 
-/// A refuge counts as reached this close [m].
-const REFUGE_TOLERANCE_M: Real = 0.1;
-
 /// While giving way, whether the way is clear again is asked every this many steps (a route
 /// guide query each time).
 const GIVE_WAY_RECHECK_STEPS: u32 = 3;
@@ -414,7 +411,7 @@ impl Planner {
                     leg.goal,
                 );
                 if let Some(refuge) = refuge {
-                    let to_refuge = Leg::new(refuge.at, REFUGE_TOLERANCE_M, refuge.route);
+                    let to_refuge = Leg::new(refuge.at, refuge.tolerance_m, refuge.route);
                     let left = self.leg.replace(to_refuge);
                     self.giving_way = left.map(|l| (l, 0));
                     self.mode = Mode::Field;
@@ -449,8 +446,15 @@ impl Planner {
                     _ => {
                         // Still someone coming: stay at (or on the way to) the refuge while it
                         // stays out of their path; else find another from here.
-                        let at = self.leg.as_ref().map_or(here, |l| l.goal);
-                        if !refuge_holds(view.moving, at, r, margin) {
+                        // Where it stands, once there: anywhere within the refuge's tolerance.
+                        let (at, tolerance) = self
+                            .leg
+                            .as_ref()
+                            .map_or((here, 0.0), |l| (l.goal, l.tolerance_m));
+                        let there = reached(here, at, tolerance);
+                        if !refuge_holds(view.moving, at, r, margin)
+                            || (there && !refuge_holds(view.moving, here, r, margin))
+                        {
                             let static_margin = self.static_margin_m();
                             let way = [here, left.goal];
                             if let Some(refuge) = find_refuge(
@@ -465,7 +469,7 @@ impl Planner {
                                 left.goal,
                             ) {
                                 self.leg =
-                                    Some(Leg::new(refuge.at, REFUGE_TOLERANCE_M, refuge.route));
+                                    Some(Leg::new(refuge.at, refuge.tolerance_m, refuge.route));
                             }
                         }
                         self.giving_way = Some((left, steps));
