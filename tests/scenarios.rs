@@ -783,8 +783,12 @@ proptest! {
         let r = plan(&sc, &PlannerConfig::default(), FieldKind::Improved);
         let r = r.map_err(|e| TestCaseError::fail(format!("{e}")))?;
         let (reached, min_c, problems) = check(&sc, &r);
-        prop_assert!(reached, "not reached: {:?}", sc);
-        prop_assert!(problems.is_empty(), "clearance {min_c}: {problems:?}");
+        prop_assert!(reached, "not reached: {}", serde_json::to_string(&sc).unwrap());
+        prop_assert!(
+            problems.is_empty(),
+            "clearance {min_c}: {problems:?}\n{}",
+            serde_json::to_string(&sc).unwrap()
+        );
     }
 
     #[test]

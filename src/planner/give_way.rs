@@ -284,14 +284,18 @@ pub fn find_refuge(
     if threats.is_empty() {
         return None;
     }
+    // A refuge stays out of the path of everyone walking, not only of those it gives way to:
+    // the one walking behind the trolley in its own direction walks into it where it stands.
+    let walkers: Vec<&MovingObstacle> = moving.iter().filter(|o| walks(o)).collect();
     REFUGE_SLACKS_M.into_iter().find_map(|slack| {
-        let candidates = refuge_candidates(&threats, here, way, |o| {
+        let candidates = refuge_candidates(&walkers, here, way, |o| {
             r + o.bounding_circle_at(o.now).1 + margin(o.kind) + slack
         });
         best_refuge(
             profile,
             world,
-            &threats,
+            &walkers,
+            moving,
             &margin,
             static_margin_m,
             here,
@@ -340,8 +344,9 @@ fn refuge_candidates(
     out
 }
 
-/// The cheapest of `candidates` that is a refuge from `threats` keeping `slack_m` beyond the
-/// margins (see [`find_refuge`]).
+/// The cheapest of `candidates` that is a refuge keeping `slack_m` beyond the margins: out of
+/// the path of every one of `walkers`, reached along a way that keeps the margins from all of
+/// `moving` (see [`find_refuge`]).
 #[expect(
     clippy::too_many_arguments,
     reason = "one call site, every input a plain value"
@@ -349,7 +354,8 @@ fn refuge_candidates(
 fn best_refuge(
     profile: &MotionProfile,
     world: &StaticWorld,
-    threats: &[&MovingObstacle],
+    walkers: &[&MovingObstacle],
+    moving: &[MovingObstacle],
     margin: &impl Fn(ObstacleKind) -> Real,
     static_margin_m: Real,
     here: Point2<Real>,
@@ -360,7 +366,7 @@ fn best_refuge(
 ) -> Option<Refuge> {
     let r = world.radius_m();
     let clear_of_paths = |q: Point2<Real>| {
-        threats.iter().all(|o| {
+        walkers.iter().all(|o| {
             let (c, bound) = o.bounding_circle_at(o.now);
             let end = c + o.velocity * REFUGE_HORIZON_S;
             segment_distance(q, c, end) >= r + bound + margin(o.kind) + slack_m
@@ -390,11 +396,12 @@ fn best_refuge(
         if best.as_ref().is_some_and(|(c, _)| *c <= cost) {
             continue;
         }
-        // On the way there, the trolley keeps its margins from every threat.
+        // On the way there, the trolley keeps its margins from everyone moving or standing
+        // (from one it is closer to already, it gets no closer than it is).
         let timed = drive_along(profile, &way, start, t + SAMPLE_S);
-        let safe = threats.iter().all(|o| {
+        let safe = moving.iter().all(|o| {
             let (c, bound) = o.bounding_circle_at(o.now);
-            let keep = r + bound + margin(o.kind);
+            let keep = (r + bound + margin(o.kind)).min((here - c).norm() - 1e-3);
             timed
                 .iter()
                 .enumerate()
@@ -420,14 +427,16 @@ pub fn refuge_holds(
     radius_m: Real,
     margin: impl Fn(ObstacleKind) -> Real,
 ) -> bool {
-    moving
-        .iter()
-        .filter(|o| o.kind == ObstacleKind::Person && o.velocity.norm() >= WALKING_MPS)
-        .all(|o| {
-            let (c, bound) = o.bounding_circle_at(o.now);
-            let end = c + o.velocity * REFUGE_HORIZON_S;
-            segment_distance(at, c, end) >= radius_m + bound + margin(o.kind)
-        })
+    moving.iter().filter(|o| walks(o)).all(|o| {
+        let (c, bound) = o.bounding_circle_at(o.now);
+        let end = c + o.velocity * REFUGE_HORIZON_S;
+        segment_distance(at, c, end) >= radius_m + bound + margin(o.kind)
+    })
+}
+
+/// Whether `o` is a person walking (not standing).
+fn walks(o: &MovingObstacle) -> bool {
+    o.kind == ObstacleKind::Person && o.velocity.norm() >= WALKING_MPS
 }
 
 /// How long driving `length_m` takes from speed `v0`, speeding up to the top speed and
