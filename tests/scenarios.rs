@@ -233,6 +233,34 @@ fn improved_planner_solves_every_public_scenario_as_a_physical_trolley() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// A version 2 trolley may ask for a clearance alone, with no acceleration limit: the ideal
+/// trolley then keeps that clearance too, from people as from shelves, however wide (here
+/// 0.5 m, far beyond the planner's own margins).
+#[test]
+fn a_clearance_without_an_acceleration_limit_is_kept() {
+    let cfg = PlannerConfig::default();
+    let mut failures = Vec::new();
+    let dynamic = public_scenarios()
+        .into_iter()
+        .filter(|sc| !sc.dynamic_obstacles.is_empty());
+    let mut n = 0;
+    for mut sc in dynamic {
+        sc.trolley.clearance = Some(0.5);
+        sc.trolley.max_accel = None;
+        n += 1;
+        let r = plan(&sc, &cfg, FieldKind::Improved).unwrap_or_else(|e| panic!("{}: {e}", sc.name));
+        let (reached, min_c, problems) = check(&sc, &r);
+        if !reached || !problems.is_empty() {
+            failures.push(format!(
+                "{}: reached {reached}, clearance {min_c:.3}, {problems:?}",
+                sc.name
+            ));
+        }
+    }
+    assert!(n >= 3, "only {n} public scenarios with people");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 #[test]
 fn classic_baseline_is_truthful_and_never_collides() {
     let cfg = PlannerConfig::default();

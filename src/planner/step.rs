@@ -748,8 +748,9 @@ impl Planner {
         }
         let mid = p0 + (p1 - p0) * 0.5;
         let r = view.statics.radius_m();
-        let s = static_room(view.statics, p0, p1) - self.cfg.static_margin_m;
+        let s = static_room(view.statics, p0, p1) - self.static_margin_m();
         let mut m = Real::INFINITY;
+        let mut net = Real::INFINITY;
         let mut ahead = Real::INFINITY;
         let horizon = self.cfg.moving_horizon_s;
         for o in view.moving {
@@ -769,12 +770,15 @@ impl Planner {
                 .min(o.surface_at(mid, at_mid).distance)
                 - r;
             m = m.min(d);
+            // The margin of its kind (a scenario's `clearance` may ask for more than the
+            // configured one, with no acceleration limit).
+            net = net.min(d - self.moving_margin_m(o.kind));
             // Standing at p1, would it walk into the trolley within the horizon?
             if o.velocity != Vector2::zeros() {
                 ahead = ahead.min(o.surface_at(p1, later).distance - r);
             }
         }
-        (s.min(m - self.cfg.moving_margin_m), ahead)
+        (s.min(net), ahead)
     }
 
     /// The static margin a step from `here` must keep: the margin, or, where the trolley is
