@@ -487,15 +487,20 @@ impl Drive {
         if dev.connected != self.device_on {
             self.device_on = dev.connected;
             if !self.device_on && self.stopped {
+                // The server moves the trolley again: its device's stale pose stops nothing,
+                // and the alert that said so ends.
                 self.stopped = false;
                 out.push(Effect::Feed(TrolleyEvent::Resume));
+                out.push(Effect::Alert(AlertKind::PoseRecovered));
             }
         }
         if !dev.connected {
             self.estimate = None;
             if self.agreement != Agreement::OnPlan {
+                // Likewise: with no device, the trolley is where its plan has it.
                 self.agreement = Agreement::OnPlan;
                 self.planner.set_speed_cap(None);
+                out.push(Effect::Alert(AlertKind::OnPlan));
             }
             return;
         }
@@ -1030,6 +1035,79 @@ mod tests {
         let e = d.tick(i, &around);
         assert!(e.contains(&Effect::Feed(TrolleyEvent::Resume)));
         assert!(e.contains(&Effect::Alert(AlertKind::PoseRecovered)));
+        // Stale again, then the device goes away: the server drives on, and the alert ends.
+        let mut i = inputs(6_000);
+        i.device = device(6_000, pose(3_150));
+        assert!(
+            d.tick(i, &around)
+                .contains(&Effect::Alert(AlertKind::StalePose))
+        );
+        let mut i = inputs(6_100);
+        i.device = DeviceState {
+            connected: false,
+            since_ms: 0,
+            pose: None,
+            plans: false,
+        };
+        let e = d.tick(i, &around);
+        assert!(e.contains(&Effect::Feed(TrolleyEvent::Resume)));
+        assert!(
+            e.contains(&Effect::Alert(AlertKind::PoseRecovered)),
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn a_device_off_its_plan_that_goes_away_ends_the_alert() {
+        let (mut d, map) = drive();
+        let around = Empty::default();
+        let mut i = inputs(0);
+        i.goal = Some(order(1, map.aisles[0]));
+        d.tick(i, &around);
+        // The device says the trolley stands 1.5 m from where the plan has it: off its plan.
+        let p = map.bay[0];
+        let mut i = inputs(100);
+        i.device = DeviceState {
+            connected: true,
+            since_ms: 0,
+            pose: Some(DevicePose {
+                pose: Pose {
+                    x: p.x + 1.5,
+                    y: p.y,
+                    ..Pose::default()
+                },
+                received_ms: 90,
+                measured_ms: None,
+            }),
+            plans: false,
+        };
+        d.tick(i, &around); // the first pose places the trolley
+        let mut i = inputs(200);
+        i.device = DeviceState {
+            connected: true,
+            since_ms: 0,
+            pose: Some(DevicePose {
+                pose: Pose {
+                    x: p.x - 1.5,
+                    y: p.y,
+                    ..Pose::default()
+                },
+                received_ms: 190,
+                measured_ms: None,
+            }),
+            plans: false,
+        };
+        let e = d.tick(i, &around);
+        assert!(e.contains(&Effect::Alert(AlertKind::OffPlan)), "{e:?}");
+        let mut i = inputs(300);
+        i.device = DeviceState {
+            connected: false,
+            since_ms: 0,
+            pose: None,
+            plans: false,
+        };
+        let e = d.tick(i, &around);
+        assert!(e.contains(&Effect::Alert(AlertKind::OnPlan)), "{e:?}");
     }
 
     #[test]
