@@ -1001,15 +1001,18 @@ paths:
       summary: The customer display board (WebSocket; no login; no prices, no names).
       description: |
         `board` (every till: whether it is open, the trolley it serves, the trolley numbers
-        queued, head first) on connect and after every queue change, and `call` when a cashier
-        calls a customer. Same limits, keepalive and close codes as the other sockets.
+        queued, head first, and each queued trolley's estimated wait in whole minutes, rounded
+        up) on connect, after every queue change and every 30 s (so that the waits count down),
+        and `call` when a cashier calls a customer. The waits are those of `GET /api/v1/tills`
+        less the time the trolley at the till has been there since the board saw it arrive.
+        Same limits, keepalive and close codes as the other sockets.
       operationId: displaySocket
       security: []
       x-roles: []
       x-websocket-messages:
         - direction: server
           schema: { $ref: "#/components/schemas/WsBoard" }
-          example: { type: board, tills: [{ id: 1, name: "Till 1", open: true, serving: null, queue: [] }, { id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4] }] }
+          example: { type: board, tills: [{ id: 1, name: "Till 1", open: true, serving: null, queue: [], waits: [] }, { id: 2, name: "Till 2", open: true, serving: 9, queue: [11, 7, 4], waits: [{ trolley: 11, minutes: 1 }, { trolley: 7, minutes: 3 }, { trolley: 4, minutes: 4 }] }] }
         - direction: server
           schema: { $ref: "#/components/schemas/WsCall" }
           example: { type: call, till: 2, trolley: 9 }
@@ -2336,7 +2339,27 @@ components:
       required: [type, tills]
       properties:
         type: { const: board }
-        tills: { type: array, items: { $ref: "#/components/schemas/WsTillView" } }
+        tills: { type: array, items: { $ref: "#/components/schemas/WsBoardTill" } }
+    WsBoardTill:
+      type: object
+      additionalProperties: false
+      required: [id, name, open, serving, queue, waits]
+      properties:
+        id: { type: integer, minimum: 0 }
+        name: { type: string }
+        open: { type: boolean }
+        serving: { $ref: "#/components/schemas/WsOptionalInt" }
+        queue: { type: array, items: { type: integer, minimum: 0 }, description: "Trolley numbers, head first." }
+        waits:
+          type: array
+          description: "Each queued trolley's estimated wait, in queue order (one per `queue` entry)."
+          items:
+            type: object
+            additionalProperties: false
+            required: [trolley, minutes]
+            properties:
+              trolley: { type: integer, minimum: 0 }
+              minutes: { type: integer, minimum: 0, description: "Rounded up; 0: next, and the till is free or about to be." }
     # -- cashier dashboard (issue 5) --
     Audit:
       type: object

@@ -63,6 +63,24 @@ impl QueueConfig {
             .saturating_mul(self.ms_per_line)
             .saturating_add(self.ms_per_payment)
     }
+
+    /// Each queued trolley's estimated wait \[ms\], head first: the cashier's work left on the
+    /// bill being served (`serving`: its lines, and how long it has been at the till \[ms\]; the
+    /// work left is never below zero), then on every bill ahead of it (`queue`: the lines of
+    /// each queued bill, head first).
+    pub fn waits_ms(&self, serving: Option<(u32, u64)>, queue: &[u32]) -> Vec<u64> {
+        let mut ahead = serving.map_or(0, |(lines, served_ms)| {
+            self.work_ms(lines).saturating_sub(served_ms)
+        });
+        queue
+            .iter()
+            .map(|&lines| {
+                let wait = ahead;
+                ahead = ahead.saturating_add(self.work_ms(lines));
+                wait
+            })
+            .collect()
+    }
 }
 
 /// Why a queue operation is refused (HTTP 404 for unknown ids, else 409).
@@ -685,6 +703,21 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_queue_waits_for_the_work_left_at_the_till_and_every_bill_ahead() {
+        let q = QueueConfig::default(); // 4 s a line, 40 s a payment
+        // Serving 10 lines (80 s of work), 30 s of it done; then bills of 5 and 20 lines.
+        assert_eq!(
+            q.waits_ms(Some((10, 30_000)), &[5, 20, 1]),
+            vec![50_000, 50_000 + 60_000, 50_000 + 60_000 + 120_000]
+        );
+        // Longer at the till than the estimate: nothing left, never less.
+        assert_eq!(q.waits_ms(Some((10, 500_000)), &[5]), vec![0]);
+        // Nobody served: the head waits for nobody.
+        assert_eq!(q.waits_ms(None, &[5, 5]), vec![0, 60_000]);
+        assert!(q.waits_ms(None, &[]).is_empty());
     }
 
     #[test]

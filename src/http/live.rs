@@ -113,18 +113,20 @@ fn till_state(q: QueueConfig, snap: &FleetSnapshot, t: &TillView) -> TillState {
             .find(|v| v.number == n)
             .map_or(0, |v| v.lines)
     };
-    let mut wait = t.serving.map_or(0, |s| q.work_ms(lines(s)));
-    let mut queue = Vec::with_capacity(t.queue.len());
-    for (i, &n) in t.queue.iter().enumerate() {
-        let l = lines(n);
-        queue.push(QueueItem {
+    let queued: Vec<u32> = t.queue.iter().map(|&n| lines(n)).collect();
+    let waits = q.waits_ms(t.serving.map(|s| (lines(s), 0)), &queued);
+    let queue = t
+        .queue
+        .iter()
+        .zip(queued.iter().zip(waits))
+        .enumerate()
+        .map(|(i, (&n, (&l, wait)))| QueueItem {
             trolley: n,
             queue_position: u32::try_from(i + 1).unwrap_or(u32::MAX),
             lines: l,
             estimated_wait_ms: wait,
-        });
-        wait = wait.saturating_add(q.work_ms(l));
-    }
+        })
+        .collect();
     TillState {
         id: t.id,
         name: t.name.clone(),

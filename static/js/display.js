@@ -1,4 +1,5 @@
-// The customer display board: who is at each till, who is next, and calls that flash.
+// The customer display board: who is at each till, who is next and about how long each waits,
+// and calls that flash.
 // No login, no prices, no names: the display WebSocket carries trolley numbers only.
 
 import { liveSocket } from './socket.js';
@@ -18,6 +19,7 @@ function render() {
   box.replaceChildren(...tills.map((t) => {
     const called = calls.find((c) => c.till === t.id && c.until > Date.now());
     const next = t.queue.slice(0, 4);
+    const wait = new Map((t.waits || []).map((w) => [w.trolley, w.minutes]));
     return el('section', { class: `till-card${t.open ? '' : ' closed'}${called ? ' calling' : ''}`, 'data-till': t.id },
       el('h2', { text: t.name || `Till ${t.id}` }),
       t.open ? null : el('p', { class: 'closed-note', text: 'Closed' }),
@@ -29,9 +31,16 @@ function render() {
       el('div', { class: 'next' },
         el('span', { class: 'label', text: 'Next' }),
         next.length
-          ? el('ol', {}, next.map((n) => el('li', { 'data-trolley': n, text: String(n) })))
+          ? el('ol', {}, next.map((n) => el('li', { 'data-trolley': n },
+            el('span', { class: 'queue-number', text: String(n) }),
+            wait.has(n) ? el('span', { class: 'queue-wait', 'data-minutes': wait.get(n), text: waitText(wait.get(n)) }) : null)))
           : el('span', { class: 'none', text: '—' })));
   }));
+}
+
+// An estimate, never a promise: "next" for the head of a free till, else "about N min".
+function waitText(minutes) {
+  return minutes <= 0 ? 'next' : `about ${minutes} min`;
 }
 
 function showCalls() {

@@ -1344,3 +1344,87 @@ async fn a_restart_with_trolleys_in_the_queue_keeps_them_there(app: TestApp) {
         );
     }
 }
+
+on_both!(the_board_tells_each_queued_trolley_its_wait);
+
+/// Under each till the board lists the queued trolleys with their estimated waits: in queue
+/// order, never shorter for a trolley further back, and those of `GET /api/v1/tills` in whole
+/// minutes, rounded up (at most a minute less: the board counts down the time the trolley at
+/// the till has been there since it saw it arrive). Numbers and minutes only.
+async fn the_board_tells_each_queued_trolley_its_wait(app: TestApp) {
+    let mut board = Ws::connect(&app, "/api/v1/display/ws", None).await.unwrap();
+    assert_eq!(board.next().await["type"], "board");
+    for n in 1..=9 {
+        fill_and_check_out(&app, n).await;
+    }
+    let deadline = Instant::now() + WAIT;
+    loop {
+        assert!(
+            Instant::now() < deadline,
+            "the board never showed the queues with their waits"
+        );
+        let b = board.next_of("board").await;
+        let rest = app.get("/api/v1/tills", &app.cashier()).await;
+        assert_eq!(rest.status, 200, "{}", rest.text);
+        let tills = b["tills"].as_array().unwrap();
+        let same = tills.iter().all(|t| {
+            let r = rest
+                .body
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|r| r["id"] == t["id"]);
+            r.is_some_and(|r| {
+                let queued: Vec<&Value> = r["queue"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|q| &q["trolley"])
+                    .collect();
+                r["serving"] == t["serving"]
+                    && queued == t["queue"].as_array().unwrap().iter().collect::<Vec<_>>()
+            })
+        });
+        let longest = tills
+            .iter()
+            .map(|t| t["queue"].as_array().unwrap().len())
+            .max()
+            .unwrap_or(0);
+        if !same || longest < 2 {
+            continue;
+        }
+        for t in tills {
+            let r = rest
+                .body
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|r| r["id"] == t["id"])
+                .unwrap();
+            let queue = t["queue"].as_array().unwrap();
+            let waits = t["waits"].as_array().unwrap();
+            assert_eq!(waits.len(), queue.len(), "{t}");
+            let mut before = 0;
+            for ((w, q), r) in waits.iter().zip(queue).zip(r["queue"].as_array().unwrap()) {
+                assert_eq!(&w["trolley"], q, "{t}");
+                let minutes = w["minutes"].as_u64().unwrap();
+                let rest_minutes = r["estimated_wait_ms"].as_u64().unwrap().div_ceil(60_000);
+                assert!(
+                    minutes <= rest_minutes && minutes + 1 >= rest_minutes,
+                    "board {minutes} min, GET /api/v1/tills {rest_minutes} min: {t}"
+                );
+                assert!(minutes >= before, "a trolley further back waits less: {t}");
+                before = minutes;
+            }
+        }
+        // Someone waits behind a bill: a wait of a minute or more shows.
+        assert!(
+            tills
+                .iter()
+                .flat_map(|t| t["waits"].as_array().unwrap())
+                .any(|w| w["minutes"].as_u64().unwrap() >= 1),
+            "{b}"
+        );
+        break;
+    }
+}
