@@ -612,6 +612,35 @@ pub struct Payment {
     pub actor: Option<Actor>,
 }
 
+/// How a customer pays, or is paid back (a refund).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// By card.
+    Card,
+    /// In cash (`tendered_minor` may say how much was handed over).
+    Cash,
+}
+
+impl Method {
+    /// The name stored and shown: `card`, `cash`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Card => "card",
+            Method::Cash => "cash",
+        }
+    }
+
+    /// The method named `s` (`card`, `cash`).
+    pub fn parse(s: &str) -> Option<Method> {
+        match s {
+            "card" => Some(Method::Card),
+            "cash" => Some(Method::Cash),
+            _ => None,
+        }
+    }
+}
+
 /// What an accepted event did: the line it touched (as it is now; `None` when the line is gone
 /// or the event touches no line) and the totals after it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

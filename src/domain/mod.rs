@@ -25,6 +25,8 @@
 //! * [`actor`] — [`actor::Actor`]: who did it (a cashier, a device and its role, the simulation).
 //! * [`receipt`] — [`receipt::Receipt`]: a paid bill's receipt, as 42-column text and as HTML
 //!   for an 80 mm roll, with VAT per rate.
+//! * [`refund`] — [`refund::plan`]: what a refund of a paid bill's lines gives back (never
+//!   beyond what was sold), its amounts and VAT per rate; [`refund::Refund`] once recorded.
 //!
 //! # The scan path, as a handler uses it
 //! 1. [`gtin::resolve`]`(code, &layouts)` → a [`gtin::Resolution`]; a [`gtin::CodeError`] is a 422.
@@ -47,5 +49,6 @@ pub mod import;
 pub mod money;
 pub mod product;
 pub mod receipt;
+pub mod refund;
 pub mod till_queue;
 pub mod trip;

@@ -346,24 +346,8 @@ impl Shop {
     }
 }
 
-/// How a customer pays.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Method {
-    /// By card.
-    Card,
-    /// In cash (`tendered_minor` may say how much was handed over).
-    Cash,
-}
-
-impl Method {
-    fn as_str(self) -> &'static str {
-        match self {
-            Method::Card => "card",
-            Method::Cash => "cash",
-        }
-    }
-}
+/// How a customer pays (the domain's, which refunds give money back by too).
+pub use crate::domain::bill::Method;
 
 /// `POST /api/v1/tills/{id}/payments`.
 #[derive(Debug, Clone, Deserialize)]
