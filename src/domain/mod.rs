@@ -24,7 +24,7 @@
 //! * [`import`] — [`import::parse_products`]: a product CSV, all rows or every bad row.
 //! * [`actor`] — [`actor::Actor`]: who did it (a cashier, a device and its role, the simulation).
 //! * [`receipt`] — [`receipt::Receipt`]: a paid bill's receipt, as 42-column text and as HTML
-//!   for an 80 mm roll, with VAT per rate.
+//!   for an 80 mm roll, with VAT per rate; [`receipt::RefundReceipt`] for a refund.
 //! * [`refund`] — [`refund::plan`]: what a refund of a paid bill's lines gives back (never
 //!   beyond what was sold), its amounts and VAT per rate; [`refund::Refund`] once recorded.
 //!

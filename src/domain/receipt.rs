@@ -2,7 +2,8 @@
 //! an 80 mm roll, both laid out from one [`Receipt`].
 //!
 //! Owns: [`StoreInfo`] (what the receipt header says about the store), [`Receipt`] (a paid bill
-//! with its number and time), [`Receipt::text`] and [`Receipt::html`]. Pure: the caller reads
+//! with its number and time), [`Receipt::text`] and [`Receipt::html`]; and [`RefundReceipt`],
+//! a refund's receipt laid out with the same helpers (`receipt/refund.rs`). Pure: the caller reads
 //! the bill, the receipt row and the settings; nothing here touches a clock or the database.
 //!
 //! # What it shows
@@ -27,6 +28,9 @@ use std::fmt::Write as _;
 
 use crate::domain::bill::{BillState, BillView, LineView, Payment};
 use crate::domain::money::{Minor, VatRate};
+
+mod refund;
+pub use refund::RefundReceipt;
 
 /// Characters per line of the text receipt (an 80 mm roll in the printer's standard font).
 pub const COLUMNS: usize = 42;
