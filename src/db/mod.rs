@@ -10,6 +10,7 @@ pub mod devices;
 pub mod maps;
 pub mod products;
 pub mod receipts;
+pub mod refunds;
 pub mod stores;
 pub mod trips;
 
