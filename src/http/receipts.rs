@@ -118,13 +118,34 @@ async fn receipt(
     AppPath(id): AppPath<i64>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
-    let accept = headers.get(ACCEPT).and_then(|v| v.to_str().ok());
-    let format = negotiate(accept).ok_or_else(|| ApiError::Rejected {
-        status: StatusCode::NOT_ACCEPTABLE,
-        detail: "a receipt is text/html or text/plain; Accept allows neither".into(),
-    })?;
+    let format = wanted(&headers)?;
     let store = &config.store;
     let receipt = crate::runtime::receipts::sale(&db, store, id).await?;
+    respond(
+        format,
+        || receipt.text(&store.info),
+        |nonce| receipt.html(&store.info, nonce),
+    )
+}
+
+/// The format the request's `Accept` asks for, or 406 (decided before anything is read, so an
+/// unacceptable request learns nothing else).
+pub(crate) fn wanted(headers: &HeaderMap) -> Result<Format, ApiError> {
+    let accept = headers.get(ACCEPT).and_then(|v| v.to_str().ok());
+    negotiate(accept).ok_or_else(|| ApiError::Rejected {
+        status: StatusCode::NOT_ACCEPTABLE,
+        detail: "a receipt is text/html or text/plain; Accept allows neither".into(),
+    })
+}
+
+/// A receipt in `format`: `text()` as `text/plain`, or `html(nonce)` as `text/html` under its
+/// own Content-Security-Policy (see the module doc); `Vary: Accept`, `Cache-Control: no-store`.
+/// The sale receipt's response and a refund's (`http::refunds`).
+pub(crate) fn respond(
+    format: Format,
+    text: impl FnOnce() -> String,
+    html: impl FnOnce(&str) -> String,
+) -> Result<Response, ApiError> {
     let vary = (VARY, HeaderValue::from_static("accept"));
     let no_store = (CACHE_CONTROL, HeaderValue::from_static("no-store"));
     Ok(match format {
@@ -137,7 +158,7 @@ async fn receipt(
                 vary,
                 no_store,
             ],
-            receipt.text(&store.info),
+            text(),
         )
             .into_response(),
         Format::Html => {
@@ -158,7 +179,7 @@ async fn receipt(
                     vary,
                     no_store,
                 ],
-                receipt.html(&store.info, &nonce),
+                html(&nonce),
             )
                 .into_response()
         }
