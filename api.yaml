@@ -1312,6 +1312,140 @@ paths:
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
+  # --- Refunds (issue 13) ---
+  /api/v1/bills/{id}/refunds:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: Bill id.
+        schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+    post:
+      tags: [live]
+      summary: Give money back on lines of a paid bill (staff).
+      description: |
+        Only a paid bill (409 otherwise). Each entry of `lines` names a line of the bill by its
+        `line` number (as the bill's `lines[].line` shows it) and how many of its units to give
+        back; a weighed line is one unit. Over all of a bill's refunds a line never gives back
+        more units than it sold: asking for more than remains is 409, and the `detail` names the
+        line and how many remain. Two refunds racing for the same units are decided in one
+        database transaction each, one after the other: one wins, the other is 409.
+
+        The money is `amount_minor` (a line's units give back their share of its total; the
+        last unit whatever is left, so a line's refunds add up to its total exactly), given
+        back by `method`; VAT per rate is split as the sale's is, cumulatively over the bill's
+        refunds, so a fully refunded bill gives back exactly the sale's VAT. It is recorded
+        with the till (when `till` is given; it must exist, 404) and who gave it. The refund has
+        its own receipt, numbered from the store's one sequence with the sales
+        (`receipt_number`), naming the sale's receipt (`sale_receipt_number`).
+
+        Idempotent on `refund_id`: the same id with the same bill, lines (in any order),
+        reason, method and till answers the stored refund with 200 — also after a restart — and
+        gives nothing back twice; the same id with anything else is 409.
+      operationId: refundBill
+      x-roles: [admin, cashier]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/RefundRequest" }
+      responses:
+        "200":
+          description: The same refund again (a retry of its `refund_id`); nothing new given back.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Refund" }
+        "201":
+          description: Refunded, durably, with its receipt number.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Refund" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404":
+          description: No such bill, or no such till.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
+        "409":
+          description: |
+            The bill is not paid; a line number the bill does not have; a line has fewer units
+            left to refund than asked (the detail names the line and what remains); the `refund_id` was used for another refund; or
+            `till` is given but the store has no map yet.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422":
+          description: |
+            Malformed: a bad `refund_id`, no lines, a line named twice, a quantity of 0, a blank
+            or too long reason, an unknown method.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+    get:
+      tags: [live]
+      summary: A bill's refunds, in receipt order (staff).
+      operationId: listBillRefunds
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: Every refund of the bill (none for an unpaid one).
+          content:
+            application/json:
+              schema:
+                type: array
+                items: { $ref: "#/components/schemas/Refund" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/refunds/{refund_id}/receipt:
+    parameters:
+      - name: refund_id
+        in: path
+        required: true
+        description: The refund's idempotency key.
+        schema: { type: string, minLength: 1, maxLength: 64, pattern: "^[!-~]+$" }
+    get:
+      tags: [live]
+      summary: A refund's receipt, as HTML for an 80 mm roll or as 42-column text (staff).
+      description: |
+        Laid out as the sale's receipt (`GET /api/v1/bills/{id}/receipt`), with the same
+        `Accept` choice, 406 and Content-Security-Policy: the store, `REFUND`, this receipt's
+        number and date, the sale it refunds (its receipt number and date), the bill, trolley
+        and till, the lines given back (amounts negative), the refund's total, its VAT per
+        rate, the method, the reason and who gave it.
+      operationId: getRefundReceipt
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: "The receipt (`Vary: Accept`, `Cache-Control: no-store`)."
+          headers:
+            Vary:
+              schema: { type: string, const: accept }
+          content:
+            text/html:
+              schema: { type: string }
+            text/plain:
+              schema: { type: string }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "406":
+          description: "`Accept` allows neither `text/html` nor `text/plain`."
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
   # --- Cashier login, accounts and token rotation (issue 6) ---
   /api/v1/sessions:
     post:
@@ -2511,6 +2645,61 @@ components:
           required: [kind]
           properties:
             kind: { const: simulated, description: "The demo's simulated cashier." }
+    # --- Refunds (issue 13).
+    RefundRequest:
+      type: object
+      additionalProperties: false
+      required: [refund_id, lines, reason, method]
+      properties:
+        refund_id: { type: string, minLength: 1, maxLength: 64, pattern: "^[!-~]+$", description: "The till's idempotency key." }
+        lines:
+          type: array
+          minItems: 1
+          maxItems: 500
+          description: Each line of the bill at most once.
+          items:
+            type: object
+            additionalProperties: false
+            required: [line, quantity]
+            properties:
+              line: { type: integer, minimum: 1, maximum: 4294967295, description: "The bill's `lines[].line`." }
+              quantity: { type: integer, minimum: 1, maximum: 4294967295, description: "Units to give back (1 for a weighed line)." }
+        reason: { type: string, minLength: 1, maxLength: 500, pattern: "\\S", description: "Why; shown on the receipt (trimmed)." }
+        method: { enum: [card, cash], description: "How the money goes back." }
+        till: { type: integer, minimum: 1, maximum: 4294967295, description: "The till it is given at." }
+    Refund:
+      type: object
+      additionalProperties: false
+      required: [refund_id, bill_id, method, reason, lines, amount_minor, vat, receipt_number, sale_receipt_number, created_ms]
+      description: The lines add up to `amount_minor`, and so do the VAT groups' gross amounts.
+      properties:
+        refund_id: { type: string }
+        bill_id: { type: integer }
+        method: { enum: [card, cash] }
+        reason: { type: string }
+        lines:
+          type: array
+          items:
+            type: object
+            additionalProperties: false
+            required: [line, name, quantity, amount_minor, vat_rate_bp]
+            properties:
+              line: { type: integer, minimum: 1 }
+              name: { type: string }
+              quantity: { type: integer, minimum: 1 }
+              weight_g: { type: integer, minimum: 1, description: "The weighed item given back." }
+              unit_price_minor: { type: integer, minimum: 0, description: "As sold." }
+              amount_minor: { type: integer, minimum: 0 }
+              vat_rate_bp: { type: integer, minimum: 0 }
+        amount_minor: { type: integer, minimum: 0, description: "Money given back." }
+        vat:
+          type: array
+          items: { $ref: "#/components/schemas/VatGroup" }
+        till: { type: integer, minimum: 1 }
+        actor: { $ref: "#/components/schemas/Actor" }
+        receipt_number: { type: integer, minimum: 1, description: "GET /api/v1/refunds/{refund_id}/receipt." }
+        sale_receipt_number: { type: integer, minimum: 1, description: "The receipt of the sale it refunds." }
+        created_ms: { type: integer, description: "When it was recorded [unix ms]." }
     ObstacleReport:
       type: object
       additionalProperties: false

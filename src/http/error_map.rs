@@ -194,6 +194,37 @@ impl From<crate::runtime::receipts::ReceiptsError> for ApiError {
     }
 }
 
+// --- Refunds (issue 13).
+impl From<crate::domain::refund::RefundError> for ApiError {
+    fn from(e: crate::domain::refund::RefundError) -> Self {
+        use crate::domain::refund::{RefundError, RefundErrorKind};
+        match (e.kind(), e) {
+            (_, e @ RefundError::Overflow) => ApiError::Internal(e.into()),
+            (RefundErrorKind::Conflict, e) => ApiError::Conflict(e.to_string()),
+            (RefundErrorKind::Invalid, e) => ApiError::Invalid(e.to_string()),
+        }
+    }
+}
+
+impl From<crate::runtime::refunds::RefundsError> for ApiError {
+    fn from(e: crate::runtime::refunds::RefundsError) -> Self {
+        use crate::runtime::refunds::RefundsError;
+        match e {
+            RefundsError::Refund(r) => r.into(),
+            RefundsError::Bill(b) => b.into(),
+            e @ RefundsError::IdUsed { .. } => ApiError::Conflict(e.to_string()),
+            RefundsError::UnknownRefund(id) => ApiError::not_found("refund", id),
+            RefundsError::UnknownTill(t) => ApiError::not_found("till", t),
+            RefundsError::Live(l) => l.into(),
+            RefundsError::Fleet(f) => f.into(),
+            e @ (RefundsError::NoSaleReceipt(_) | RefundsError::BadTime { .. }) => {
+                ApiError::Internal(e.into())
+            }
+            RefundsError::Db(d) => d.into(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     //! The mappings whose status, text or headers http supplies rather than the runtime error,

@@ -18,6 +18,7 @@ pub mod live;
 pub mod map;
 pub mod products;
 pub mod receipts;
+pub mod refunds;
 pub mod security;
 pub mod serve;
 pub mod sessions;
@@ -76,6 +77,8 @@ pub fn router(state: AppState) -> Router {
         .merge(live::router())
         // Receipts (engineer "receipts").
         .merge(receipts::router())
+        // Refunds (issue 13).
+        .merge(refunds::router())
         .fallback_service(cashier::static_files())
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(

@@ -16,6 +16,7 @@ pub mod limits;
 pub mod live;
 pub mod map;
 pub mod receipts;
+pub mod refunds;
 pub mod seed;
 pub mod sessions;
 pub mod shop;

@@ -13,6 +13,7 @@ fn concrete(template: &str) -> String {
         .replace("{code}", "4006381333931")
         .replace("{id}", "1")
         .replace("{username}", "nobody")
+        .replace("{refund_id}", "nothing")
 }
 
 async fn every_documented_operation_is_routed(app: TestApp) {

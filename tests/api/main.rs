@@ -18,6 +18,7 @@ mod live;
 mod map;
 mod products;
 mod receipts;
+mod refunds;
 mod security;
 mod sessions;
 mod simulations;
