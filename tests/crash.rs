@@ -3,7 +3,8 @@
 //! acknowledged scan exactly once, every unacknowledged one at most once, and a retry of every
 //! scan with its `scan_id` must add nothing beyond the set of distinct scans attempted. The
 //! same for payments at three tills at once, whose receipt numbers must then run 1..=N with
-//! no gap and no repeat.
+//! no gap and no repeat; and for refunds (issue 13): killed mid-refunds, every refund retried
+//! after the restart is given once, none beyond what was sold, numbered without a gap.
 //!
 //! The server runs as a child process: `TILLWAY_BIN` if set (CI: `target/release/tillway`),
 //! else the binary cargo built for this test. SQLite always; PostgreSQL with
@@ -97,6 +98,22 @@ async fn issue_13_postgres_sigkill_right_after_collecting_keeps_trolleys_going_h
     };
     let _one = ONE_AT_A_TIME.lock().await;
     collect_run("postgres", db.data_dir.path(), Some(&db.url)).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_13_sqlite_sigkill_mid_refunds_refunds_each_once() {
+    let _one = ONE_AT_A_TIME.lock().await;
+    let data = tempfile::tempdir().expect("temp dir");
+    refund_run("sqlite", data.path(), None).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_13_postgres_sigkill_mid_refunds_refunds_each_once() {
+    let Some(db) = TestDb::fresh(Engine::Postgres).await else {
+        return;
+    };
+    let _one = ONE_AT_A_TIME.lock().await;
+    refund_run("postgres", db.data_dir.path(), Some(&db.url)).await;
 }
 
 /// Fast simulated time (trolleys reach their tills within seconds) and quick tills.
@@ -696,6 +713,344 @@ async fn collect_run(engine: &str, data_dir: &Path, database_url: Option<&str>) 
         );
     }
     eprintln!("{engine}: 3 collected trolleys went home across the SIGKILL and parked apart");
+    drop(server);
+}
+
+/// One request within [`REQUEST_TIMEOUT`]: its status and JSON body, `None` without an answer.
+async fn send(
+    http: &reqwest::Client,
+    base: &str,
+    method: reqwest::Method,
+    path: String,
+    token: String,
+    body: Option<Value>,
+) -> Option<(u16, Value)> {
+    match timeout(
+        REQUEST_TIMEOUT,
+        call(http, method, format!("{base}{path}"), &token, body),
+    )
+    .await
+    {
+        Ok(Ok(answer)) => Some(answer),
+        _ => None,
+    }
+}
+
+/// Units of each line the refund run's bill sells.
+const REFUND_UNITS: u32 = 4;
+
+/// Issue 13: a paid bill of three lines of 4 units; three cashiers refund it unit by unit
+/// (one refund per unit, each with its own `refund_id`), and the server is SIGKILLed after a
+/// few are acknowledged. After the restart every refund is retried twice with its body: an
+/// acknowledged one answers its first answer (200), an unacknowledged one is given now (201)
+/// or was given before the kill (200) — each once. Then every line has given back exactly its
+/// 4 units and its total, one more unit is 409, and the receipts are 1..=13 with no gap.
+async fn refund_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
+    let codes = plain_codes();
+    let http = reqwest::Client::builder()
+        .timeout(REQUEST_TIMEOUT)
+        .build()
+        .expect("http client");
+    let mut server = Server::start_with(data_dir, database_url, FAST).await;
+    let creds = server.credentials();
+    let admin = creds.admin.clone();
+    let cashier = creds.cashier.clone();
+    // 1. A paid bill on trolley 1: three products, 4 units each, paid at its till over REST.
+    let scanner = support::creds::scanner(&creds, 1);
+    for (i, (code, _)) in codes.iter().take(3).enumerate() {
+        let body =
+            json!({"scan_id": format!("rf-scan-{i}"), "code": code, "quantity": REFUND_UNITS});
+        let (status, answer) = send(
+            &http,
+            &server.base,
+            reqwest::Method::POST,
+            "/api/v1/trolleys/1/bill/scans".into(),
+            scanner.clone(),
+            Some(body),
+        )
+        .await
+        .expect("scan answered");
+        assert_eq!(status, 201, "{engine}: {answer}");
+    }
+    let (status, answer) = send(
+        &http,
+        &server.base,
+        reqwest::Method::POST,
+        "/api/v1/trolleys/1/checkout".into(),
+        scanner,
+        None,
+    )
+    .await
+    .expect("checkout answered");
+    assert_eq!(status, 200, "{engine}: {answer}");
+    let paid = timeout(PHASE_TIMEOUT, async {
+        loop {
+            let t = get_ok(&http, &server.base, "/api/v1/trolleys/1", &admin).await;
+            if t["phase"] == "at_till" {
+                let bill = get_ok(&http, &server.base, "/api/v1/trolleys/1/bill", &admin).await;
+                let body = json!({"trolley": 1, "method": "card",
+                    "amount_minor": bill["total_minor"], "payment_id": "rf-pay"});
+                let (status, answer) = send(
+                    &http,
+                    &server.base,
+                    reqwest::Method::POST,
+                    format!("/api/v1/tills/{}/payments", t["till"]),
+                    admin.clone(),
+                    Some(body),
+                )
+                .await
+                .expect("payment answered");
+                assert_eq!(status, 201, "{engine}: {answer}");
+                return answer;
+            }
+            sleep(Duration::from_millis(200)).await;
+        }
+    })
+    .await
+    .unwrap_or_else(|_| {
+        panic!(
+            "{engine}: trolley 1 never reached its till:\n{}",
+            server.log()
+        )
+    });
+    let bill_id = paid["bill_id"].as_i64().expect("bill_id");
+    let sale_number = paid["receipt_number"].as_i64().expect("receipt_number");
+    let bill = get_ok(
+        &http,
+        &server.base,
+        &format!("/api/v1/bills/{bill_id}"),
+        &admin,
+    )
+    .await;
+    let lines: Vec<(i64, i64)> = bill["lines"]
+        .as_array()
+        .expect("lines")
+        .iter()
+        .map(|l| {
+            (
+                l["line"].as_i64().expect("line"),
+                l["line_total_minor"].as_i64().expect("total"),
+            )
+        })
+        .collect();
+    assert_eq!(lines.len(), 3, "{engine}: {bill}");
+    let path = format!("/api/v1/bills/{bill_id}/refunds");
+    let body_of = |line: i64, unit: u32| {
+        json!({"refund_id": format!("rf-{line}-{unit}"), "lines": [{"line": line, "quantity": 1}],
+               "reason": "crash test", "method": if unit.is_multiple_of(2) { "cash" } else { "card" }})
+    };
+
+    // 2. Three cashiers refund a line each, unit by unit; SIGKILL after a few acknowledgements.
+    let kill_after = rand::random_range(2..7usize);
+    let acks = Arc::new(AtomicUsize::new(0));
+    let tasks: Vec<_> = lines
+        .iter()
+        .map(|&(line, _)| {
+            let (http, acks, base, path, token) = (
+                http.clone(),
+                acks.clone(),
+                server.base.clone(),
+                path.clone(),
+                cashier.clone(),
+            );
+            tokio::spawn(async move {
+                let mut out = Vec::new();
+                for unit in 1..=REFUND_UNITS {
+                    let body = body_of(line, unit);
+                    let outcome = match send(
+                        &http,
+                        &base,
+                        reqwest::Method::POST,
+                        path.clone(),
+                        token.clone(),
+                        Some(body.clone()),
+                    )
+                    .await
+                    {
+                        Some((201, answer)) => Outcome::Acked(answer),
+                        Some((status, _)) => Outcome::Refused(status),
+                        None => Outcome::NoAnswer,
+                    };
+                    let dead = matches!(outcome, Outcome::NoAnswer);
+                    if matches!(outcome, Outcome::Acked(_)) {
+                        acks.fetch_add(1, Ordering::SeqCst);
+                    }
+                    out.push((body, outcome));
+                    if dead {
+                        break;
+                    }
+                }
+                out
+            })
+        })
+        .collect();
+    timeout(PHASE_TIMEOUT, async {
+        while acks.load(Ordering::SeqCst) < kill_after {
+            sleep(Duration::from_millis(1)).await;
+        }
+    })
+    .await
+    .unwrap_or_else(|_| {
+        panic!(
+            "{engine}: no {kill_after} refunds in time:\n{}",
+            server.log()
+        )
+    });
+    let status = server.sigkill().expect("the server was running");
+    assert_eq!(status.signal(), Some(9), "{status}");
+    let mut attempts: Vec<(Value, Outcome)> = Vec::new();
+    for t in tasks {
+        attempts.extend(
+            timeout(PHASE_TIMEOUT, t)
+                .await
+                .expect("cashier ends")
+                .expect("no panic"),
+        );
+    }
+    let refused: Vec<_> = attempts
+        .iter()
+        .filter(|(_, o)| matches!(o, Outcome::Refused(s) if *s != 503))
+        .collect();
+    assert!(refused.is_empty(), "{engine}: refunds refused: {refused:?}");
+    let acked = attempts
+        .iter()
+        .filter(|(_, o)| matches!(o, Outcome::Acked(_)))
+        .count();
+    eprintln!(
+        "{engine}: killed after {acked} acknowledged refunds of {} attempts",
+        attempts.len()
+    );
+
+    // 3. Restart; every refund (attempted or not yet) twice with its body.
+    let server = Server::start_with(data_dir, database_url, FAST).await;
+    let mut answers: Vec<Value> = Vec::new();
+    for &(line, _) in &lines {
+        for unit in 1..=REFUND_UNITS {
+            let body = body_of(line, unit);
+            let before = attempts
+                .iter()
+                .find(|(b, _)| *b == body)
+                .map(|(_, o)| o.clone());
+            let (s1, first) = send(
+                &http,
+                &server.base,
+                reqwest::Method::POST,
+                path.clone(),
+                cashier.clone(),
+                Some(body.clone()),
+            )
+            .await
+            .expect("retry answered");
+            let (s2, second) = send(
+                &http,
+                &server.base,
+                reqwest::Method::POST,
+                path.clone(),
+                admin.clone(),
+                Some(body.clone()),
+            )
+            .await
+            .expect("retry answered");
+            match &before {
+                Some(Outcome::Acked(original)) => {
+                    assert_eq!(s1, 200, "{engine}: retry of acknowledged {body}: {first}");
+                    assert_eq!(&first, original, "{engine}: retry of acknowledged {body}");
+                }
+                _ => assert!(s1 == 200 || s1 == 201, "{engine}: {body}: {s1} {first}"),
+            }
+            assert_eq!(s2, 200, "{engine}: second retry of {body}: {second}");
+            assert_eq!(second, first, "{engine}: retries of {body} differ");
+            answers.push(first);
+        }
+    }
+
+    // 4. Each refund given once; each line exactly its units and its total; nothing more.
+    let list = get_ok(&http, &server.base, &path, &admin).await;
+    let list = list.as_array().expect("refunds");
+    assert_eq!(
+        list.len(),
+        lines.len() * REFUND_UNITS as usize,
+        "{engine}: {list:?}"
+    );
+    for a in &answers {
+        let stored: Vec<&Value> = list
+            .iter()
+            .filter(|r| r["refund_id"] == a["refund_id"])
+            .collect();
+        assert_eq!(
+            stored,
+            vec![a],
+            "{engine}: {} stored once, as answered",
+            a["refund_id"]
+        );
+    }
+    for &(line, total) in &lines {
+        let (units, amount) = list
+            .iter()
+            .flat_map(|r| r["lines"].as_array().expect("lines").iter())
+            .filter(|l| l["line"] == line)
+            .fold((0, 0), |(u, m), l| {
+                (
+                    u + l["quantity"].as_i64().unwrap(),
+                    m + l["amount_minor"].as_i64().unwrap(),
+                )
+            });
+        assert_eq!(
+            (units, amount),
+            (i64::from(REFUND_UNITS), total),
+            "{engine}: line {line}"
+        );
+    }
+    let more = json!({"refund_id": "rf-more", "lines": [{"line": lines[0].0, "quantity": 1}],
+                      "reason": "one too many", "method": "cash"});
+    let (status, answer) = send(
+        &http,
+        &server.base,
+        reqwest::Method::POST,
+        path.clone(),
+        cashier.clone(),
+        Some(more),
+    )
+    .await
+    .expect("answered");
+    assert_eq!(status, 409, "{engine}: {answer}");
+    let mut numbers: Vec<i64> = list
+        .iter()
+        .map(|r| r["receipt_number"].as_i64().expect("number"))
+        .collect();
+    numbers.push(sale_number);
+    numbers.sort_unstable();
+    assert_eq!(
+        numbers,
+        (1..=numbers.len() as i64).collect::<Vec<_>>(),
+        "{engine}: receipt numbers"
+    );
+    let res = timeout(
+        REQUEST_TIMEOUT,
+        http.get(format!(
+            "{}/api/v1/refunds/{}/receipt",
+            server.base,
+            answers[0]["refund_id"].as_str().unwrap()
+        ))
+        .bearer_auth(&admin)
+        .header("accept", "text/plain")
+        .send(),
+    )
+    .await
+    .expect("receipt in time")
+    .expect("receipt answered");
+    assert_eq!(res.status(), 200, "{engine}");
+    let text = res.text().await.expect("receipt body");
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with(&format!("Refund of receipt {sale_number} "))),
+        "{engine}: the refund receipt does not name sale {sale_number}:\n{text}"
+    );
+    eprintln!(
+        "{engine}: {} refunds given once each across the SIGKILL, receipts 1..={}",
+        list.len(),
+        numbers.len()
+    );
     drop(server);
 }
 
