@@ -48,6 +48,10 @@ const KILL_AFTER_ACKS: std::ops::Range<usize> = 300..1_200;
 const REQUEST_TIMEOUT: Duration = Duration::from_secs(15);
 /// A whole phase (start, scan, verify, retry).
 const PHASE_TIMEOUT: Duration = Duration::from_secs(120);
+/// A phase in which trolleys drive across the store (to their tills and the pickup bay, or
+/// home to the bay): the fleet's simulated time falls behind on a machine saturated by the
+/// other test binaries, and 120 s once proved too short for three trolleys there.
+const DRIVE_TIMEOUT: Duration = Duration::from_secs(360);
 
 /// Only one crash run at a time: each one saturates this small machine on its own.
 static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
@@ -597,7 +601,7 @@ async fn collect_run(engine: &str, data_dir: &Path, database_url: Option<&str>) 
         assert_eq!(checkout.0, 200, "{engine}: {}", checkout.1);
     }
     // Paid at their tills, in whatever order they get there; then at the pickup bay.
-    timeout(PHASE_TIMEOUT, async {
+    timeout(DRIVE_TIMEOUT, async {
         loop {
             let mut ready = 0;
             for n in ours {
@@ -655,7 +659,7 @@ async fn collect_run(engine: &str, data_dir: &Path, database_url: Option<&str>) 
             "{engine}: trolley {n} after the SIGKILL: {t}"
         );
     }
-    let all = timeout(PHASE_TIMEOUT, async {
+    let all = timeout(DRIVE_TIMEOUT, async {
         loop {
             let all = get_ok(&http, &server.base, "/api/v1/trolleys", &admin).await;
             let parked = all
@@ -783,7 +787,7 @@ async fn refund_run(engine: &str, data_dir: &Path, database_url: Option<&str>) {
     .await
     .expect("checkout answered");
     assert_eq!(status, 200, "{engine}: {answer}");
-    let paid = timeout(PHASE_TIMEOUT, async {
+    let paid = timeout(DRIVE_TIMEOUT, async {
         loop {
             let t = get_ok(&http, &server.base, "/api/v1/trolleys/1", &admin).await;
             if t["phase"] == "at_till" {
