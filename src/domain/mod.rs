@@ -50,5 +50,6 @@ pub mod money;
 pub mod product;
 pub mod receipt;
 pub mod refund;
+pub mod report;
 pub mod till_queue;
 pub mod trip;
