@@ -1449,6 +1449,53 @@ paths:
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
+  # --- The day's report (issue 13) ---
+  /api/v1/reports/day:
+    get:
+      tags: [live]
+      summary: The day's report of a day in the store's time zone, as JSON or CSV (staff).
+      description: |
+        Folded from that day's receipts (sale and refund) in `TILLWAY_STORE_TIME_ZONE`, so it
+        equals their sum: per till and method the sales, refunds and net; VAT per rate (sales
+        less refunds); per cashier (as the receipts name them); the number of bills paid, items,
+        customer voids and cashier voids on them, refunds, and bills closed as abandoned; and
+        the first and last receipt numbers of the day. A refund counts on the day it was given,
+        at its till and method, not against the sale it refunds. Amounts in minor units.
+
+        `text/csv` (one table, a `section` column: `total`, `till`, `vat`, `cashier`, `count`,
+        `receipts`) when `Accept` names it, or `text/*`, with a higher quality than
+        `application/json`; JSON otherwise and with no `Accept`; 406 when it allows neither.
+      operationId: getDayReport
+      x-roles: [admin, cashier]
+      parameters:
+        - name: date
+          in: query
+          required: true
+          description: The day, `YYYY-MM-DD`, in the store's time zone.
+          schema: { type: string, pattern: "^[0-9]{4}-[0-9]{2}-[0-9]{2}$", example: "2026-12-18" }
+      responses:
+        "200":
+          description: "The report (`Vary: Accept`, `Cache-Control: no-store`)."
+          headers:
+            Vary:
+              schema: { type: string, const: accept }
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/DayReport" }
+            text/csv:
+              schema: { type: string }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "406":
+          description: "`Accept` allows neither `application/json` nor `text/csv`."
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
   # --- Cashier login, accounts and token rotation (issue 6) ---
   /api/v1/sessions:
     post:
@@ -1975,6 +2022,69 @@ components:
         line_total_minor: { type: integer, minimum: 0 }
         vat_rate_bp: { type: integer, minimum: 0, maximum: 10000 }
         min_age: { type: integer, minimum: 1 }
+    Takings:
+      type: object
+      additionalProperties: false
+      required: [sales_minor, refunds_minor, net_minor]
+      properties:
+        sales_minor: { type: integer }
+        refunds_minor: { type: integer, description: "Money given back (positive)." }
+        net_minor: { type: integer, description: "`sales_minor − refunds_minor`." }
+    DayReport:
+      type: object
+      additionalProperties: false
+      required: [date, time_zone, totals, tills, vat, cashiers, bills, items, voids, cashier_voids, refunds, abandoned, first_receipt, last_receipt]
+      properties:
+        date: { type: string, description: "`YYYY-MM-DD`." }
+        time_zone: { type: string, description: "The store's IANA time zone." }
+        totals: { $ref: "#/components/schemas/Takings" }
+        tills:
+          type: array
+          description: Per till and method, by till then method.
+          items:
+            type: object
+            additionalProperties: false
+            required: [till, method, sales_minor, refunds_minor, net_minor]
+            properties:
+              till: { type: [integer, "null"], minimum: 0, description: "`null`: not recorded." }
+              method: { type: string, enum: [card, cash] }
+              sales_minor: { type: integer }
+              refunds_minor: { type: integer }
+              net_minor: { type: integer }
+        vat:
+          type: array
+          description: Per VAT rate, ascending; sales less refunds.
+          items:
+            type: object
+            additionalProperties: false
+            required: [vat_rate_bp, gross_minor, vat_minor, net_minor]
+            properties:
+              vat_rate_bp: { type: integer, minimum: 0, maximum: 10000 }
+              gross_minor: { type: integer }
+              vat_minor: { type: integer }
+              net_minor: { type: integer }
+        cashiers:
+          type: array
+          description: Per cashier, as the receipts name them, by name.
+          items:
+            type: object
+            additionalProperties: false
+            required: [cashier, bills, refunds, sales_minor, refunds_minor, net_minor]
+            properties:
+              cashier: { type: string }
+              bills: { type: integer, minimum: 0 }
+              refunds: { type: integer, minimum: 0 }
+              sales_minor: { type: integer }
+              refunds_minor: { type: integer }
+              net_minor: { type: integer }
+        bills: { type: integer, minimum: 0, description: Bills paid. }
+        items: { type: integer, minimum: 0 }
+        voids: { type: integer, minimum: 0, description: Lines customers voided on the bills paid. }
+        cashier_voids: { type: integer, minimum: 0 }
+        refunds: { type: integer, minimum: 0 }
+        abandoned: { type: integer, minimum: 0, description: Bills closed as abandoned that day. }
+        first_receipt: { type: [integer, "null"], minimum: 1 }
+        last_receipt: { type: [integer, "null"], minimum: 1 }
     VatGroup:
       type: object
       additionalProperties: false

@@ -221,3 +221,16 @@ pub async fn payment(db: &Db, payment_id: &str) -> Result<Option<(i64, i64, Stri
 pub async fn latest_states(db: &Db) -> Result<Vec<(i64, i64, String)>, sqlx::Error> {
     sqlx::query_as(LATEST_STATES).fetch_all(db.pool()).await
 }
+
+/// How many bills were closed as abandoned in `[from_ms, to_ms)`: their state is final, so their
+/// last update is the closing [unix ms].
+pub async fn abandoned_between(db: &Db, from_ms: i64, to_ms: i64) -> Result<u32, sqlx::Error> {
+    let (n,): (i64,) = sqlx::query_as(
+        "select count(*) from bill where state = 'abandoned' and updated_ms >= $1 and updated_ms < $2",
+    )
+    .bind(from_ms)
+    .bind(to_ms)
+    .fetch_one(db.pool())
+    .await?;
+    Ok(u32::try_from(n).unwrap_or(u32::MAX))
+}

@@ -101,3 +101,46 @@ pub async fn number_of_payment(db: &Db, payment_id: &str) -> Result<Option<i64>,
         .await?;
     Ok(row.map(|(n,)| n))
 }
+
+/// A receipt of a day, for the day's report.
+#[derive(Debug, Clone, PartialEq, Eq, sqlx::FromRow)]
+pub struct DayReceipt {
+    /// Its number.
+    pub number: i64,
+    /// `sale` or `refund`.
+    pub kind: String,
+    /// The bill it is about.
+    pub bill_id: i64,
+    /// What it records: the sale's `payment_id`, the refund's `refund_id`.
+    pub source_id: Option<String>,
+}
+
+const BETWEEN: &str = "select number, kind, bill_id, source_id from receipt \
+     where store = $1 and created_ms >= $2 and created_ms < $3 order by number";
+
+/// Every receipt issued in `[from_ms, to_ms)`, by number.
+pub async fn between(db: &Db, from_ms: i64, to_ms: i64) -> Result<Vec<DayReceipt>, sqlx::Error> {
+    sqlx::query_as(BETWEEN)
+        .bind(STORE)
+        .bind(from_ms)
+        .bind(to_ms)
+        .fetch_all(db.pool())
+        .await
+}
+
+const VOIDS: &str = "select kind, count(*) from bill_event \
+     where bill_id = $1 and kind in ('void', 'cashier_void') group by kind";
+
+/// How many lines of bill `bill_id` its customer voided and a cashier voided.
+pub async fn voids_of_bill(db: &Db, bill_id: i64) -> Result<(u32, u32), sqlx::Error> {
+    let rows: Vec<(String, i64)> = sqlx::query_as(VOIDS)
+        .bind(bill_id)
+        .fetch_all(db.pool())
+        .await?;
+    let of = |kind: &str| {
+        rows.iter()
+            .find(|(k, _)| k == kind)
+            .map_or(0, |(_, n)| u32::try_from(*n).unwrap_or(u32::MAX))
+    };
+    Ok((of("void"), of("cashier_void")))
+}

@@ -225,6 +225,21 @@ impl From<crate::runtime::refunds::RefundsError> for ApiError {
     }
 }
 
+// --- The day's report (issue 13).
+impl From<crate::runtime::reports::ReportsError> for ApiError {
+    fn from(e: crate::runtime::reports::ReportsError) -> Self {
+        use crate::runtime::reports::ReportsError;
+        match e {
+            e @ ReportsError::BadDay(_) => ApiError::Invalid(e.to_string()),
+            ReportsError::Bill(b) => b.into(),
+            e @ (ReportsError::Orphan(_) | ReportsError::Overflow(_)) => {
+                ApiError::Internal(e.into())
+            }
+            ReportsError::Db(d) => d.into(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     //! The mappings whose status, text or headers http supplies rather than the runtime error,

@@ -19,6 +19,7 @@ pub mod map;
 pub mod products;
 pub mod receipts;
 pub mod refunds;
+pub mod reports;
 pub mod security;
 pub mod serve;
 pub mod sessions;
@@ -79,6 +80,7 @@ pub fn router(state: AppState) -> Router {
         .merge(receipts::router())
         // Refunds (issue 13).
         .merge(refunds::router())
+        .merge(reports::router())
         .fallback_service(cashier::static_files())
         .layer(DefaultBodyLimit::max(cfg.body_limit_bytes))
         .layer(TimeoutLayer::with_status_code(

@@ -17,6 +17,7 @@ pub mod live;
 pub mod map;
 pub mod receipts;
 pub mod refunds;
+pub mod reports;
 pub mod seed;
 pub mod sessions;
 pub mod shop;

@@ -19,6 +19,7 @@ mod map;
 mod products;
 mod receipts;
 mod refunds;
+mod reports;
 mod security;
 mod sessions;
 mod simulations;

@@ -35,6 +35,18 @@ fn products() -> Vec<Product> {
 /// bill writer, as `receipts.rs` does (a refund does not care how the bill was paid); answers
 /// the paid bill as `GET /api/v1/bills/{id}` shows it.
 async fn paid_bill(app: &TestApp, n: i64, tag: &str, items: &[(usize, u32)]) -> Value {
+    paid_bill_at(app, n, tag, items, "card", 1).await
+}
+
+/// [`paid_bill`], paid by `method` at `till`.
+pub(crate) async fn paid_bill_at(
+    app: &TestApp,
+    n: i64,
+    tag: &str,
+    items: &[(usize, u32)],
+    method: &str,
+    till: u32,
+) -> Value {
     let all = products();
     for (k, (i, q)) in items.iter().enumerate() {
         app.state
@@ -56,8 +68,8 @@ async fn paid_bill(app: &TestApp, n: i64, tag: &str, items: &[(usize, u32)]) -> 
             BillEvent::Paid {
                 payment_id: format!("{tag}-pay"),
                 amount_minor: Minor(bill.view.total_minor.0),
-                method: "card".into(),
-                till: Some(1),
+                method: method.into(),
+                till: Some(till),
                 tendered_minor: None,
                 actor: Some(Actor::Simulated),
             },
