@@ -766,3 +766,101 @@ function printReceipt(billId) {
 }
 
 boot();
+
+// ---------- the day's report ----------
+
+/**
+ * Today, `YYYY-MM-DD`, in the store's time zone once a report has named it (the server reads
+ * the day there), in the browser's until then.
+ */
+function todayIso(zone) {
+  try {
+    // en-CA writes dates as YYYY-MM-DD.
+    return new Intl.DateTimeFormat('en-CA', { timeZone: zone, year: 'numeric', month: '2-digit', day: '2-digit' })
+      .format(new Date());
+  } catch {
+    return new Intl.DateTimeFormat('en-CA', { year: 'numeric', month: '2-digit', day: '2-digit' }).format(new Date());
+  }
+}
+
+function table(head, rows) {
+  return el('table', { class: 'report-table' },
+    el('thead', {}, el('tr', {}, head.map((h) => el('th', { text: h })))),
+    el('tbody', {}, rows.map((r) => el('tr', {}, r.map((c, i) => el(i ? 'td' : 'th', { text: String(c) }))))));
+}
+
+function renderReport(r) {
+  const m = (v) => money(v, state.currency);
+  const tillName = (t) => (t == null ? 'not recorded' : `Till ${t}`);
+  const rate = (bp) => `${(bp / 100).toFixed(bp % 100 ? 1 : 0)} %`;
+  const receipts = r.first_receipt == null ? 'none' : `${r.first_receipt} – ${r.last_receipt}`;
+  $('report-body').replaceChildren(
+    el('p', { class: 'report-summary', 'data-net': r.totals.net_minor },
+      el('strong', { text: `Net ${m(r.totals.net_minor)}` }),
+      ` — sales ${m(r.totals.sales_minor)}, refunds ${m(r.totals.refunds_minor)}; ${r.date} (${r.time_zone})`),
+    el('h3', { text: 'Tills' }),
+    r.tills.length
+      ? table(['Till', 'Method', 'Sales', 'Refunds', 'Net'],
+        r.tills.map((t) => [tillName(t.till), t.method, m(t.sales_minor), m(t.refunds_minor), m(t.net_minor)]))
+      : el('p', { class: 'empty', text: 'No sales or refunds this day.' }),
+    el('h3', { text: 'VAT' }),
+    table(['Rate', 'Net', 'VAT', 'Gross'], r.vat.map((v) => [rate(v.vat_rate_bp), m(v.net_minor), m(v.vat_minor), m(v.gross_minor)])),
+    el('h3', { text: 'Cashiers' }),
+    table(['Cashier', 'Bills', 'Refunds', 'Net'], r.cashiers.map((c) => [c.cashier, c.bills, c.refunds, m(c.net_minor)])),
+    el('h3', { text: 'Counts' }),
+    table(['', ''], [
+      ['Bills paid', r.bills], ['Items', r.items], ['Customer voids', r.voids],
+      ['Cashier voids', r.cashier_voids], ['Refunds', r.refunds], ['Abandoned bills', r.abandoned],
+      ['Receipts', receipts]]));
+}
+
+async function showReport(date, isToday = false) {
+  $('report-body').replaceChildren(el('p', { class: 'empty', text: 'Loading…' }));
+  $('report-csv').disabled = true;
+  try {
+    let r = await api('GET', `/api/v1/reports/day?date=${encodeURIComponent(date)}`);
+    state.storeZone = r.time_zone;
+    // "Today" was the browser's; the store's may be another day.
+    const storeToday = todayIso(r.time_zone);
+    if (isToday && storeToday !== date) {
+      $('report-date').value = storeToday;
+      r = await api('GET', `/api/v1/reports/day?date=${encodeURIComponent(storeToday)}`);
+    }
+    renderReport(r);
+    $('report-csv').disabled = false;
+  } catch (e) {
+    if (e instanceof ApiError && e.status === 401) return showLogin('Please sign in.');
+    $('report-body').replaceChildren(el('p', { class: 'error', role: 'alert', text: `No report: ${e.message}` }));
+  }
+}
+
+/** The same report as CSV, downloaded (the route answers CSV to `Accept: text/csv`). */
+async function downloadReportCsv(date) {
+  try {
+    const res = await fetch(`/api/v1/reports/day?date=${encodeURIComponent(date)}`,
+      { credentials: 'same-origin', headers: { Accept: 'text/csv' } });
+    if (!res.ok) throw new Error(`HTTP ${res.status}`);
+    const url = URL.createObjectURL(await res.blob());
+    const a = el('a', { href: url, download: `tillway-day-${date}.csv` });
+    document.body.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(url), 10_000);
+  } catch (e) {
+    flash(`The CSV could not be downloaded: ${e.message}`, true);
+  }
+}
+
+$('open-report').addEventListener('click', () => {
+  const first = !$('report-date').value;
+  if (first) $('report-date').value = todayIso(state.storeZone);
+  $('report-dialog').showModal();
+  showReport($('report-date').value, first);
+});
+$('report-form').addEventListener('submit', (e) => {
+  e.preventDefault();
+  showReport($('report-date').value);
+});
+$('report-csv').addEventListener('click', () => downloadReportCsv($('report-date').value));
+$('report-dialog').querySelector('[data-close]').addEventListener('click', () => $('report-dialog').close());
+

@@ -514,6 +514,21 @@ try {
   log('trolley 7 moved on:', r.body.phase);
   await click(page, '#bill-dialog .bill-actions .primary');
   await sleep(500);
+
+  // 7c. The day's report: the payment just taken is in it (net at least its total, its
+  //     receipt number within the day's range), and its CSV can be downloaded.
+  await click(page, '#open-report');
+  await page.waitForSelector('#report-dialog[open] .report-summary[data-net]', { timeout: 30_000 });
+  const net = Number(await attr(page, '#report-dialog .report-summary', 'data-net'));
+  check(net >= total, `the day's net ${net} includes this payment's ${total}`);
+  const shown7 = await text(page, '#report-body');
+  const range = shown7.match(/Receipts\s*(\d+)\s*–\s*(\d+)/);
+  check(range && Number(range[1]) <= number && number <= Number(range[2]),
+    `the day's receipts include no. ${number}: ${range && range[0]}`);
+  check(await count(page, '#report-csv:not([disabled])') === 1, 'the report offers its CSV');
+  log('the day report shows net', net, 'and', range && range[0]);
+  await click(page, '#report-dialog [data-close]');
+  await sleep(300);
   await snap(page, 'dashboard');
 
   // 8. A server restart: both pages say they are offline, then come back by themselves.
