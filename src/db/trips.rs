@@ -19,7 +19,7 @@ const UPSERT_TRIP: &str = "insert into trip_state \
 const UPSERT_QUEUES: &str = "insert into till_queues (id, queues, updated_ms) values (1, $1, $2) \
      on conflict (id) do update set queues = excluded.queues, updated_ms = excluded.updated_ms";
 const UPDATE_POSE: &str = "update trip_state set pose_x = $2, pose_y = $3, heading_rad = $4, updated_ms = $5 \
-     where trolley = $1";
+     where trolley = $1 and updated_ms < $5";
 const TRIPS: &str = "select record, pose_x, pose_y, heading_rad from trip_state order by trolley";
 const QUEUES: &str = "select queues from till_queues where id = 1";
 
@@ -50,12 +50,16 @@ pub async fn save_queues(db: &Db, q: &TillQueues) -> Result<(), sqlx::Error> {
     Ok(())
 }
 
-/// Updates the saved poses of trolleys that have a record, in one transaction.
-pub async fn save_poses(db: &Db, poses: &[(u32, Pose)]) -> Result<(), sqlx::Error> {
+/// Updates the saved poses of trolleys that have a record, in one transaction: poses taken at
+/// `taken_ms` [unix ms], each written only over a row older than that. A record saved after the
+/// poses were taken (a trolley parking between the snapshot and this write) keeps its own,
+/// newer pose: written unconditionally, the snapshot's older one put a parked trolley back
+/// 0.3 m short of its spot after a restart.
+pub async fn save_poses(db: &Db, poses: &[(u32, Pose)], taken_ms: i64) -> Result<(), sqlx::Error> {
     if poses.is_empty() {
         return Ok(());
     }
-    let now = now_ms();
+    let now = taken_ms;
     let mut tx = db.pool().begin().await?;
     for (n, p) in poses {
         sqlx::query(UPDATE_POSE)

@@ -347,6 +347,8 @@ async fn save_poses(fleet: Fleet, db: Db, every: Duration, shutdown: Cancellatio
             () = shutdown.cancelled() => true,
             _ = tick.tick() => false,
         };
+        // Taken before the snapshot: a record written after it is newer than these poses.
+        let taken_ms = crate::db::now_ms();
         let Ok(snap) = fleet.snapshot().await else {
             return;
         };
@@ -361,7 +363,7 @@ async fn save_poses(fleet: Fleet, db: Db, every: Duration, shutdown: Cancellatio
             })
             .map(|t| (t.number, t.pose))
             .collect();
-        match crate::db::trips::save_poses(&db, &moved).await {
+        match crate::db::trips::save_poses(&db, &moved, taken_ms).await {
             Ok(()) => last.extend(moved),
             Err(e) => tracing::warn!(error = %e, "saving trolley poses failed; retrying next tick"),
         }

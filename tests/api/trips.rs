@@ -528,3 +528,40 @@ async fn pickup_long_is_raised_once_and_ends_when_collected(app: TestApp) {
         sleep(Duration::from_millis(100)).await;
     }
 }
+
+on_both!(a_pose_taken_before_a_record_never_overwrites_it);
+
+/// The pose saver's snapshot may be older than a trip record written meanwhile (a trolley
+/// parking between the two): its pose then stays the record's, and only a pose taken after the
+/// record replaces it.
+async fn a_pose_taken_before_a_record_never_overwrites_it(app: TestApp) {
+    use tillway::db::trips::{load, save_poses, save_trip};
+    use tillway::domain::fleet::{Pose, TripRecord};
+    let db = &app.state.db;
+    let at = |x: f32| Pose {
+        x,
+        y: 2.0,
+        ..Pose::default()
+    };
+    let before = tillway::db::now_ms() - 1_000;
+    let record = TripRecord {
+        trolley: 9,
+        trip: None,
+        lines: 0,
+        pose: at(5.0),
+        seq: u64::MAX / 2,
+    };
+    save_trip(db, &record).await.unwrap();
+    let pose_of_9 = || async {
+        let (records, _) = load(db).await.unwrap();
+        records.into_iter().find(|r| r.trolley == 9).unwrap().pose.x
+    };
+    // Taken a second before the record: not written.
+    save_poses(db, &[(9, at(4.7))], before).await.unwrap();
+    assert_eq!(pose_of_9().await, 5.0);
+    // Taken after it: written.
+    save_poses(db, &[(9, at(5.5))], tillway::db::now_ms() + 1_000)
+        .await
+        .unwrap();
+    assert_eq!(pose_of_9().await, 5.5);
+}
