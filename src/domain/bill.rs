@@ -7,12 +7,20 @@
 //! # State machine
 //! ```text
 //! open ──Submit──▶ submitted ──AtTill──▶ at_till ──Paid──▶ paid
-//!   ▲                 │  ▲                  │
-//!   └────Reopen───────┘  └──CashierVoid─────┘ (CashierVoid also in submitted)
+//!   ▲ │               │  ▲                  │
+//!   │ │ ◀─Reopen──────┤  └──CashierVoid─────┘ (CashierVoid also in submitted)
+//!   │ │ ◀─CancelCheckout┘
+//!   │ └──Abandon──▶ abandoned
 //! ```
 //! Scans and customer voids only while `open`. Anything else is a [`BillError`] whose
-//! [`BillError::kind`] is [`BillErrorKind::Conflict`] (HTTP 409). `Submit` on a submitted bill
-//! and `AtTill` on a bill at the till are harmless repeats (reported as duplicates).
+//! [`BillError::kind`] is [`BillErrorKind::Conflict`] (HTTP 409). `Submit` on a submitted bill,
+//! `AtTill` on a bill at the till, `CancelCheckout` on an open bill and `Abandon` on an abandoned
+//! one are harmless repeats (reported as duplicates).
+//!
+//! `CancelCheckout` is the customer's own undo of checkout (no reason: the trolley's button);
+//! `Reopen` is a cashier's, with a reason. `Abandon` closes an open bill nobody will pay (the
+//! trolley was left in the store and sent back to the bay): final like `paid`, kept in the log,
+//! never paid and never a sale (no payment, no receipt).
 //!
 //! # Idempotency
 //! Every scan and void carries a scanner-made `scan_id`. The same `scan_id` with the same
@@ -71,6 +79,9 @@ pub enum BillState {
     AtTill,
     /// Paid; final.
     Paid,
+    /// Closed unpaid: the trolley was left in the store and returned to the bay; final, never a
+    /// sale.
+    Abandoned,
 }
 
 impl fmt::Display for BillState {
@@ -80,6 +91,7 @@ impl fmt::Display for BillState {
             BillState::Submitted => "submitted",
             BillState::AtTill => "at_till",
             BillState::Paid => "paid",
+            BillState::Abandoned => "abandoned",
         })
     }
 }
@@ -457,7 +469,8 @@ impl Void {
 }
 
 /// One entry of a bill's append-only log. JSON: internally tagged by `type`
-/// (`scan`, `void`, `submit`, `reopen`, `cashier_void`, `at_till`, `paid`).
+/// (`scan`, `void`, `submit`, `cancel_checkout`, `reopen`, `cashier_void`, `at_till`, `paid`,
+/// `abandon`).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum BillEvent {
@@ -467,6 +480,12 @@ pub enum BillEvent {
     Void(Void),
     /// Checkout pressed: `open` → `submitted` (not on an empty bill).
     Submit,
+    /// The customer cancelled the checkout before the trolley reached its till: `submitted` →
+    /// `open` (scans accepted again). On an open bill a harmless repeat.
+    CancelCheckout,
+    /// Closed unpaid, the trolley returned to the bay: `open` → `abandoned` (final). On an
+    /// abandoned bill a harmless repeat.
+    Abandon,
     /// A cashier reopened the bill: `submitted` → `open`.
     Reopen {
         /// Why (1–500 characters).
@@ -873,6 +892,18 @@ impl Bill {
             }
             (BillEvent::Submit, Submitted) => Ok((None, true)),
             (BillEvent::Submit, st) => refuse(st, "check out"),
+            (BillEvent::CancelCheckout, Submitted) => {
+                self.state = Open;
+                Ok((None, false))
+            }
+            (BillEvent::CancelCheckout, Open) => Ok((None, true)),
+            (BillEvent::CancelCheckout, st) => refuse(st, "cancel the checkout"),
+            (BillEvent::Abandon, Open) => {
+                self.state = Abandoned;
+                Ok((None, false))
+            }
+            (BillEvent::Abandon, Abandoned) => Ok((None, true)),
+            (BillEvent::Abandon, st) => refuse(st, "close as abandoned"),
             (BillEvent::Reopen { reason }, Submitted) => {
                 check_reason(reason)?;
                 self.notes.push(BillNote {
@@ -1380,6 +1411,70 @@ mod tests {
     }
 
     #[test]
+    fn issue_13_a_cancelled_checkout_opens_the_bill_again() {
+        let mut b = Bill::new(Currency::EUR);
+        b.apply(&scan_of("a", &wine(), None)).unwrap();
+        // Nothing to cancel on an open bill: a repeat, nothing changes.
+        assert!(b.apply(&BillEvent::CancelCheckout).unwrap().duplicate);
+        b.apply(&BillEvent::Submit).unwrap();
+        assert!(b.apply(&scan_of("b", &water(), None)).is_err());
+        let a = b.apply(&BillEvent::CancelCheckout).unwrap();
+        assert!(!a.duplicate);
+        assert_eq!(
+            (a.outcome.state, b.state()),
+            (BillState::Open, BillState::Open)
+        );
+        // Scans are accepted again, and the lines so far are kept.
+        b.apply(&scan_of("b", &water(), None)).unwrap();
+        assert_eq!(b.line_count(), 2);
+        assert!(b.apply(&BillEvent::CancelCheckout).unwrap().duplicate);
+        b.apply(&BillEvent::Submit).unwrap();
+        b.apply(&BillEvent::AtTill).unwrap();
+        assert_eq!(
+            b.apply(&BillEvent::CancelCheckout).unwrap_err().to_string(),
+            "the bill is at_till: cannot cancel the checkout"
+        );
+        // No reason is asked (the customer's button), so no note either.
+        assert!(b.view().unwrap().notes.is_empty());
+    }
+
+    #[test]
+    fn issue_13_an_abandoned_bill_is_final_and_never_paid() {
+        let mut b = Bill::new(Currency::EUR);
+        b.apply(&scan_of("a", &wine(), None)).unwrap();
+        b.apply(&BillEvent::Submit).unwrap();
+        assert_eq!(
+            b.apply(&BillEvent::Abandon).unwrap_err().to_string(),
+            "the bill is submitted: cannot close as abandoned"
+        );
+        b.apply(&BillEvent::CancelCheckout).unwrap();
+        b.apply(&BillEvent::Abandon).unwrap();
+        assert_eq!(b.state(), BillState::Abandoned);
+        assert!(b.apply(&BillEvent::Abandon).unwrap().duplicate);
+        let total = b.total().unwrap();
+        for e in [
+            scan_of("c", &water(), None),
+            BillEvent::Submit,
+            BillEvent::CancelCheckout,
+            BillEvent::AtTill,
+            BillEvent::Paid {
+                payment_id: "p".into(),
+                amount_minor: total,
+                method: "card".into(),
+                till: None,
+                tendered_minor: None,
+                actor: None,
+            },
+        ] {
+            assert!(b.apply(&e).is_err(), "{e:?}");
+        }
+        let v = b.view().unwrap();
+        assert_eq!((v.state, v.payment), (BillState::Abandoned, None));
+        let json = serde_json::to_string(&[BillEvent::CancelCheckout, BillEvent::Abandon]).unwrap();
+        assert_eq!(json, r#"[{"type":"cancel_checkout"},{"type":"abandon"}]"#);
+    }
+
+    #[test]
     fn log_events_serialise_and_replay() {
         let log = vec![
             scan_of("a", &water(), Some(2)),
@@ -1441,20 +1536,23 @@ mod tests {
     /// An arbitrary event over a small catalogue, so voids and merges actually meet.
     fn event_strategy() -> impl Strategy<Value = BillEvent> {
         let sid = "[a-f]{1,2}";
+        // `Abandon` is final: rare, so most runs get far before (or without) it.
         prop_oneof![
-            6 => (sid, 0usize..2, 1u32..=99).prop_map(|(s, which, q)| {
+            12 => (sid, 0usize..2, 1u32..=99).prop_map(|(s, which, q)| {
                 scan_of(&s, &if which == 0 { water() } else { wine() }, Some(q))
             }),
             // A prefix-23 label holds five weight digits: 99 999 g is the most it can say.
-            3 => (sid, 1u32..=MAX_WEIGHT_G.min(99_999)).prop_map(|(s, g)| weigh(&s, g)),
-            3 => (sid, 0usize..3).prop_map(|(s, which)| {
+            6 => (sid, 1u32..=MAX_WEIGHT_G.min(99_999)).prop_map(|(s, g)| weigh(&s, g)),
+            6 => (sid, 0usize..3).prop_map(|(s, which)| {
                 void_of(&s, [&water(), &wine(), &cheese()][which])
             }),
-            1 => Just(BillEvent::Submit),
-            1 => Just(BillEvent::Reopen { reason: "again".into() }),
-            1 => Just(BillEvent::AtTill),
-            1 => (sid, 1u32..6).prop_map(|(s, line)| BillEvent::CashierVoid {
+            2 => Just(BillEvent::Submit),
+            2 => Just(BillEvent::Reopen { reason: "again".into() }),
+            2 => Just(BillEvent::CancelCheckout),
+            2 => Just(BillEvent::AtTill),
+            2 => (sid, 1u32..6).prop_map(|(s, line)| BillEvent::CashierVoid {
                 scan_id: ScanId::new(s).unwrap(), line, reason: "r".into() }),
+            1 => Just(BillEvent::Abandon),
         ]
     }
 

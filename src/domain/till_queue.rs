@@ -538,6 +538,20 @@ impl TillQueues {
         }
     }
 
+    /// Takes a trolley out of its queue, never out of a till (its customer cancelled the
+    /// checkout, which only works before the till). Everyone behind it keeps its place in the
+    /// FIFO, one nearer the head; their slots move up one at a time as [`TillQueues::advance`]
+    /// frees them, as after the head enters the till. Returns the till it queued for.
+    pub fn withdraw(&mut self, trolley: u32) -> Result<TillId, QueueError> {
+        for t in self.tills.values_mut() {
+            if let Some(i) = t.queue.iter().position(|e| e.trolley == trolley) {
+                t.queue.remove(i);
+                return Ok(t.id);
+            }
+        }
+        Err(QueueError::NotQueued(trolley))
+    }
+
     /// Takes a trolley out of whatever queue or till it is in (its bill was reopened).
     /// Returns the till it was at.
     pub fn remove(&mut self, trolley: u32) -> Option<TillId> {
@@ -755,6 +769,39 @@ mod tests {
     }
 
     #[test]
+    fn issue_13_a_withdrawn_trolley_lets_everyone_behind_it_move_up() {
+        let mut q = three(3);
+        for n in 1..=4 {
+            q.assign(n, 1, 3, 0).unwrap();
+        }
+        settle(&mut q, 1);
+        // 1, 2, 3 in slots 0, 1, 2; 4 waits for a slot. Trolley 2 cancels its checkout.
+        assert_eq!(q.withdraw(2), Ok(1));
+        assert_eq!(q.withdraw(2), Err(QueueError::NotQueued(2)));
+        assert_eq!(q.position_of(2), None);
+        assert_eq!(q.position_of(3), Some((1, 2)));
+        assert_eq!(q.position_of(4), Some((1, 3)));
+        settle(&mut q, 1);
+        let slots: Vec<_> = q
+            .till(1)
+            .unwrap()
+            .queue
+            .iter()
+            .map(|e| (e.trolley, e.slot, e.in_slot))
+            .collect();
+        assert_eq!(
+            slots,
+            [(1, Some(0), true), (3, Some(1), true), (4, Some(2), true)]
+        );
+        // The trolley at the till cannot withdraw (it is past cancelling), nor one queued
+        // nowhere.
+        assert_eq!(q.try_enter(1, true).unwrap(), Some(1));
+        assert_eq!(q.withdraw(1), Err(QueueError::NotQueued(1)));
+        assert_eq!(q.position_of(1), Some((1, 0)));
+        assert_eq!(q.withdraw(9), Err(QueueError::NotQueued(9)));
+    }
+
+    #[test]
     fn closing_a_till_redistributes_its_queue_in_order() {
         let mut q = three(4);
         for n in 1..=4 {
@@ -945,6 +992,7 @@ mod tests {
         Enter(TillId, bool),
         Leave(TillId),
         Remove(u32),
+        Withdraw(u32),
         Open(TillId),
         Close(TillId),
         Reorder(TillId, u32),
@@ -958,6 +1006,7 @@ mod tests {
             2 => (1u32..4, any::<bool>()).prop_map(|(t, c)| Op::Enter(t, c)),
             2 => (1u32..4).prop_map(Op::Leave),
             1 => (1u32..25).prop_map(Op::Remove),
+            1 => (1u32..25).prop_map(Op::Withdraw),
             1 => (1u32..4).prop_map(Op::Open),
             1 => (1u32..4).prop_map(Op::Close),
             2 => (1u32..4, 0u32..25).prop_map(|(t, n)| Op::Reorder(t, n)),
@@ -998,6 +1047,23 @@ mod tests {
                         }
                     }
                     Op::Remove(n) => { if q.remove(n).is_some() { present.remove(&n); } }
+                    Op::Withdraw(n) => {
+                        let serving = q.tills().any(|t| t.serving.is_some_and(|s| s.trolley == n));
+                        match q.withdraw(n) {
+                            Ok(t) => {
+                                present.remove(&n);
+                                // The rest of its queue keeps its order; nobody else moves.
+                                let mut want = before[t as usize - 1].clone();
+                                want.retain(|&m| m != n);
+                                let now: Vec<u32> = q.till(t).unwrap().queue.iter().map(|e| e.trolley).collect();
+                                prop_assert_eq!(want, now);
+                            }
+                            Err(_) => prop_assert!(
+                                serving || !present.contains(&n),
+                                "trolley {} queued but not withdrawn", n
+                            ),
+                        }
+                    }
                     Op::Open(t) => {
                         q.open(t).unwrap();
                         q.rebalance(|n, to| Some(u64::from(n * to) * 500), 1);
@@ -1034,7 +1100,7 @@ mod tests {
 
         /// The contract with the runtime: translating every queue result into its trip event
         /// (checkout → `Checkout`, arrival → `JoinedQueue`/`Advanced`, entry → `CalledToTill`,
-        /// close/rebalance → `Reassigned`, removal → `Reopened`) is always a legal trip step, and
+        /// close/rebalance → `Reassigned`, removal → `Reopened`, withdrawal → `CheckoutCancelled`) is always a legal trip step, and
         /// every trolley that checks out ends `released`.
         #[test]
         fn queue_results_are_legal_trip_steps(
@@ -1086,6 +1152,15 @@ mod tests {
                         }
                     }
                     4 => serve(&mut q, &mut trips, t)?,
+                    5 if t == 1 => {
+                        // Its customer cancels trolley n's checkout (only before the till).
+                        let cancellable = trips.get(&n).is_some_and(|tr|
+                            matches!(tr.phase, TripPhase::ToQueue | TripPhase::Queued));
+                        if cancellable {
+                            prop_assert!(q.withdraw(n).is_ok());
+                            prop_assert!(step(&mut trips, n, T::CheckoutCancelled).is_ok());
+                        }
+                    }
                     5 => {
                         // A cashier reopens trolley n's bill (only before it reaches the till).
                         let before_till = trips.get(&n).is_some_and(|tr|

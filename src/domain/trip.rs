@@ -7,7 +7,8 @@
 //! ```text
 //! shopping ─Checkout─▶ to_queue ─JoinedQueue─▶ queued(k) ─Advanced─▶ queued(k−1) …
 //!    │  ▲                 ▲  │                    │
-//!    │  └───Reopened──────┼──┴────────────────────┤  (also from to_till)
+//!    │  ├───Reopened──────┼──┴────────────────────┤  (also from to_till)
+//!    │  └───CheckoutCancelled (from to_queue, queued; never once called to the till)
 //!    │                    └──Reassigned───────────┘  (its till closed)
 //!    │                                  queued(0) ─CalledToTill─▶ to_till ─ArrivedAtTill─▶ at_till
 //!    └─Abandoned─▶ released   at_till ─Paid─▶ paid ─LeftForPickup─▶ to_pickup
@@ -124,6 +125,9 @@ pub enum TripEvent {
     },
     /// A cashier reopened the bill: `to_queue` | `queued` | `to_till` → `shopping`.
     Reopened,
+    /// The customer cancelled the checkout: `to_queue` | `queued` → `shopping` (not once the
+    /// trolley has been let into its till).
+    CheckoutCancelled,
     /// Returned without checking out: `shopping` → `released`.
     Abandoned,
     /// Given a spot of the trolley bay to drive back to: `released` | `returning` →
@@ -150,6 +154,7 @@ impl TripEvent {
             TripEvent::Released => "be released",
             TripEvent::Reassigned { .. } => "be reassigned",
             TripEvent::Reopened => "reopen",
+            TripEvent::CheckoutCancelled => "cancel the checkout",
             TripEvent::Abandoned => "be abandoned",
             TripEvent::Returning { .. } => "return to the bay",
             TripEvent::Parked => "park",
@@ -245,6 +250,7 @@ impl Trip {
             (E::Released, P::ReadyForPickup, _) => q(P::Released, None, None),
             (E::Reassigned { till }, P::ToQueue | P::Queued, _) => q(P::ToQueue, Some(till), None),
             (E::Reopened, P::ToQueue | P::Queued | P::ToTill, _) => q(P::Shopping, None, None),
+            (E::CheckoutCancelled, P::ToQueue | P::Queued, _) => q(P::Shopping, None, None),
             (E::Abandoned, P::Shopping, _) => q(P::Released, None, None),
             (E::Returning { spot }, P::Released | P::Returning, _) => {
                 (P::Returning, None, None, Some(spot))
@@ -382,6 +388,49 @@ mod tests {
     }
 
     #[test]
+    fn issue_13_a_checkout_is_cancelled_only_before_the_till() {
+        let mut t = Trip::new(3);
+        t.apply(&TripEvent::Checkout { till: 2 }).unwrap();
+        t.apply(&TripEvent::CheckoutCancelled).unwrap();
+        assert_eq!(t, Trip::new(3), "shopping again, no till, no slot");
+        for slot in [2, 0] {
+            t.apply(&TripEvent::Checkout { till: 1 }).unwrap();
+            t.apply(&TripEvent::JoinedQueue { slot }).unwrap();
+            t.apply(&TripEvent::CheckoutCancelled).unwrap();
+            assert_eq!(t, Trip::new(3));
+        }
+        assert_eq!(
+            t.apply(&TripEvent::CheckoutCancelled)
+                .unwrap_err()
+                .to_string(),
+            "trolley is shopping: cannot cancel the checkout"
+        );
+        let at_till = Trip::from_events(
+            3,
+            &[
+                TripEvent::Checkout { till: 1 },
+                TripEvent::JoinedQueue { slot: 0 },
+                TripEvent::CalledToTill,
+            ],
+        )
+        .unwrap();
+        for later in [
+            vec![],
+            vec![TripEvent::ArrivedAtTill],
+            vec![TripEvent::ArrivedAtTill, TripEvent::Paid],
+        ] {
+            let mut t = at_till;
+            for e in &later {
+                t.apply(e).unwrap();
+            }
+            let before = t;
+            let e = t.apply(&TripEvent::CheckoutCancelled).unwrap_err();
+            assert!(e.to_string().ends_with("cannot cancel the checkout"), "{e}");
+            assert_eq!(t, before);
+        }
+    }
+
+    #[test]
     fn illegal_steps_are_typed_errors() {
         let mut t = Trip::new(1);
         let e = t.apply(&TripEvent::Paid).unwrap_err();
@@ -412,6 +461,7 @@ mod tests {
             Just(Released),
             (1u32..4).prop_map(|till| Reassigned { till }),
             Just(Reopened),
+            Just(CheckoutCancelled),
             Just(Abandoned),
             (0u32..4).prop_map(|spot| Returning { spot }),
             Just(Parked),

@@ -71,7 +71,8 @@ pub struct AuditAnswer {
 pub struct LogEntry {
     /// Position in the log (0-based).
     pub seq: usize,
-    /// `scan`, `void`, `submit`, `reopen`, `cashier_void`, `at_till`, `paid`.
+    /// `scan`, `void`, `submit`, `cancel_checkout`, `reopen`, `cashier_void`, `at_till`,
+    /// `paid`, `abandon`.
     #[serde(rename = "type")]
     pub kind: &'static str,
     /// The request's idempotency key (scans and voids).
@@ -143,6 +144,8 @@ impl LogEntry {
                 entry.code = Some(v.code.to_string());
             }
             BillEvent::Submit => entry.kind = "submit",
+            BillEvent::CancelCheckout => entry.kind = "cancel_checkout",
+            BillEvent::Abandon => entry.kind = "abandon",
             BillEvent::Reopen { reason } => {
                 entry.kind = "reopen";
                 entry.reason = Some(reason.clone());
@@ -187,7 +190,7 @@ impl Audits {
                 match ev {
                     Ok(Event::Bill {
                         trolley,
-                        state: BillState::Paid,
+                        state: BillState::Paid | BillState::Abandoned,
                         ..
                     }) => follower.clear(trolley),
                     Ok(_) => {}

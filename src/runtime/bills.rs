@@ -392,6 +392,8 @@ fn event_kind(e: &BillEvent) -> (&'static str, Option<String>) {
         BillEvent::Scan(s) => ("scan", Some(s.scan_id.as_str().to_owned())),
         BillEvent::Void(v) => ("void", Some(v.scan_id.as_str().to_owned())),
         BillEvent::Submit => ("submit", None),
+        BillEvent::CancelCheckout => ("cancel_checkout", None),
+        BillEvent::Abandon => ("abandon", None),
         BillEvent::Reopen { .. } => ("reopen", None),
         BillEvent::CashierVoid { scan_id, .. } => {
             ("cashier_void", Some(scan_id.as_str().to_owned()))
