@@ -554,6 +554,42 @@ paths:
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
+  /api/v1/trolleys/{n}/checkout/cancel:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [bills]
+      summary: The customer cancels the checkout; the bill opens again, the trolley drives back.
+      description: |
+        Issue 13. The trolley's `cancel` button (the trolley socket's `button` message does
+        exactly this), its scanner, a cashier or an admin. Only while the trip is `to_queue` or
+        `queued`: the bill goes from `submitted` back to `open` (a `cancel_checkout` entry in its
+        log; scans and voids are accepted again), the trolley leaves its till queue (the
+        trolleys behind it move up, slot by slot) and drives back to where checkout was pressed,
+        in phase `shopping`. Cancelling again (a retry, a second press) finds the trolley
+        `shopping` and answers 200 with `already_cancelled: true`, changing nothing. A free
+        trolley whose checkout was refused (no open till) and whose bill stayed `submitted` just
+        has its bill opened (`phase` null). From `to_till` on (let into its till, at it, paid,
+        on its way to pickup) it is 409, the `detail` naming the phase; so is a free trolley
+        with nothing checked out. The bill is reopened durably before the trolley leaves its
+        queue; a restart finishes a cancel that was cut off in between.
+      operationId: cancelCheckout
+      x-roles: [admin, cashier, scanner, trolley]
+      x-trolley-bound: true
+      responses:
+        "200":
+          description: Cancelled (or already cancelled); the open bill and where the trolley is.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CheckoutCancelled" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
   /api/v1/trolleys/{n}/collect:
     parameters:
       - $ref: "#/components/parameters/Trolley"
@@ -852,7 +888,9 @@ paths:
         as `phase` events; a refusal as an `error`), `help` raises a `help` alert on every
         dashboard, `collected` (the customer took the trolley at the pickup bay) does what
         `POST /api/v1/trolleys/{n}/collect` does (`phase` events `released`, `returning`,
-        `parked`; a refusal as an `error`). A message the server cannot use is answered
+        `parked`; a refusal as an `error`), `cancel` (the customer changed their mind before
+        the till) does what `POST /api/v1/trolleys/{n}/checkout/cancel` does (a `phase` event
+        `shopping`; a refusal as an `error`). A message the server cannot use is answered
         `{"type":"error","detail"}`.
 
         Protocol 2 (clock, stamped poses, timed plans). After the first `phase` and `waypoint`,
@@ -2176,7 +2214,7 @@ components:
       required: [type, button]
       properties:
         type: { const: button }
-        button: { enum: [checkout, help, collected] }
+        button: { enum: [checkout, help, collected, cancel] }
     WsSnapshot:
       type: object
       additionalProperties: false
@@ -2375,7 +2413,7 @@ components:
             required: [seq, type]
             properties:
               seq: { type: integer, minimum: 0 }
-              type: { type: string, enum: [scan, void, submit, reopen, cashier_void, at_till, paid] }
+              type: { type: string, enum: [scan, void, submit, cancel_checkout, reopen, cashier_void, at_till, paid, abandon] }
               scan_id: { $ref: "#/components/schemas/ScanId" }
               code: { type: string, description: "The code as read, GTIN-14." }
               name: { type: string }
@@ -2391,6 +2429,24 @@ components:
         Where a trip is (see `WsTripPhase`): `released`, `returning` (to the trolley bay) and
         `parked` are the ends of a trip, free for the next customer.
       enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released, returning, parked]
+    CheckoutCancelled:
+      description: What `POST /api/v1/trolleys/{n}/checkout/cancel` answers.
+      type: object
+      additionalProperties: false
+      required: [trolley, phase, already_cancelled, bill]
+      properties:
+        trolley: { type: integer, minimum: 1 }
+        phase:
+          description: |
+            Where the trolley is now: `shopping` (driving back to where checkout was pressed),
+            or null for a free trolley whose refused checkout had left its bill submitted.
+          oneOf:
+            - enum: [shopping]
+            - type: "null"
+        already_cancelled:
+          type: boolean
+          description: The trolley was already shopping before this call (a repeat); nothing changed.
+        bill: { $ref: "#/components/schemas/Bill" }
     Collected:
       description: What `POST /api/v1/trolleys/{n}/collect` answers.
       type: object

@@ -1015,3 +1015,100 @@ async fn issue_13_collected_trolleys_park_on_spots_of_their_own_and_keep_them_ov
     }
     run.stop().await;
 }
+
+/// Issue 13: a cancelled checkout in a queue of three. The trolley leaves its queue, the one
+/// behind it moves up into its slot, the trolley drives back to where checkout was pressed,
+/// `shopping`, and a restart keeps all that. Its cancel again, and one at the till, are refused.
+#[tokio::test(start_paused = true)]
+async fn issue_13_a_cancelled_checkout_leaves_its_queue_and_the_trolleys_behind_move_up() {
+    let run = start(FleetConfig {
+        rebalance_min_gain_ms: u64::MAX,
+        ..cfg()
+    })
+    .await;
+    let fleet = &run.fleet;
+    let starts = aisle_starts(fleet, 4);
+    for (k, p) in starts.iter().enumerate() {
+        fleet.add_trolley(k as u32 + 1, Some(*p)).await.unwrap();
+    }
+    fleet.close_till(2).await.unwrap();
+    fleet.close_till(3).await.unwrap();
+    for n in 1..=4 {
+        fleet.start_shopping(n).await.unwrap();
+        assert_eq!(fleet.checkout(n, 3).await.unwrap().till, 1);
+    }
+    // Nobody pays: one trolley at the till, three queued in slots 0, 1, 2.
+    until(fleet, 6_000, |s| {
+        let t1 = s.tills.iter().find(|t| t.id == 1).unwrap();
+        t1.serving.is_some()
+            && t1.queue.len() == 3
+            && t1.queue.iter().enumerate().all(|(k, &n)| {
+                let t = s.trolleys.iter().find(|t| t.number == n).unwrap();
+                t.phase.phase == Some(TripPhase::Queued) && t.phase.slot == Some(k as u32)
+            })
+            && t1
+                .queue
+                .iter()
+                .all(|&n| fleet.drive_mode(n) == Some(DriveMode::Arrived))
+    })
+    .await;
+    let snap = fleet.snapshot().await.unwrap();
+    let t1 = snap.tills.iter().find(|t| t.id == 1).unwrap();
+    let at_till = t1.serving.unwrap();
+    let [head, middle, back] = <[u32; 3]>::try_from(t1.queue.clone()).unwrap();
+
+    fleet.cancel_checkout(middle).await.unwrap();
+    // Durable at once: its record says shopping, and the queue of its next save lacks it.
+    let (records, _) = run.store.load();
+    let rec = records.iter().find(|r| r.trolley == middle).unwrap();
+    assert_eq!(rec.trip.unwrap().phase, TripPhase::Shopping);
+    let pressed = starts[middle as usize - 1];
+    assert_eq!(rec.checkout_at, Some(pressed));
+    let v = fleet.trolley(middle).await.unwrap();
+    assert_eq!(
+        (v.phase.phase, v.phase.till, v.phase.queue_position),
+        (Some(TripPhase::Shopping), None, None)
+    );
+    let snap = fleet.snapshot().await.unwrap();
+    let q = &snap.tills.iter().find(|t| t.id == 1).unwrap().queue;
+    assert_eq!(q, &vec![head, back], "the cancelled trolley left the queue");
+    let back_view = snap.trolleys.iter().find(|t| t.number == back).unwrap();
+    assert_eq!(back_view.phase.queue_position, Some(2), "one place nearer");
+    // Cancelling again, or the trolley at the till, is refused by its trip.
+    for n in [middle, at_till] {
+        assert!(
+            matches!(fleet.cancel_checkout(n).await, Err(FleetError::Trip(_))),
+            "trolley {n}"
+        );
+    }
+    // The trolley behind moves up into the freed slot; the cancelled one drives back to where
+    // checkout was pressed; the head stays.
+    until(fleet, 6_000, |s| {
+        let of = |n: u32| s.trolleys.iter().find(|t| t.number == n).unwrap();
+        let m = of(middle);
+        let home = dist([m.pose.x, m.pose.y], pressed) <= fleet.config().spot_tolerance_m + EPS;
+        of(back).phase.slot == Some(1)
+            && fleet.drive_mode(back) == Some(DriveMode::Arrived)
+            && of(head).phase.slot == Some(0)
+            && m.phase.phase == Some(TripPhase::Shopping)
+            && home
+    })
+    .await;
+    let (records, queues) = run.store.load();
+    run.stop().await;
+
+    // A new process: the cancelled trolley is shopping and in no queue; the others kept theirs.
+    let run = restart(records, queues).await;
+    let fleet = &run.fleet;
+    let snap = fleet.snapshot().await.unwrap();
+    let t1 = snap.tills.iter().find(|t| t.id == 1).unwrap();
+    assert_eq!(
+        (t1.serving, t1.queue.clone()),
+        (Some(at_till), vec![head, back])
+    );
+    assert_eq!(phase_of(&snap, middle), Some(TripPhase::Shopping));
+    // It checks out again from where it stands, and is queued behind the others.
+    let a = fleet.checkout(middle, 3).await.unwrap();
+    assert_eq!((a.till, a.queue_position), (1, 3));
+    run.stop().await;
+}

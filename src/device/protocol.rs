@@ -191,6 +191,8 @@ pub enum Button {
     Help,
     /// The customer took the trolley at the pickup bay: it may drive back to the bay.
     Collected,
+    /// The customer changed their mind before the till: open the bill again, drive back.
+    Cancel,
 }
 
 /// The `button` message of a press (JSON text).

@@ -35,6 +35,10 @@ pub struct TripRecord {
     pub lines: u32,
     /// Where it was when the record was made.
     pub pose: Pose,
+    /// Where its customer pressed checkout, while the trip is under way: a cancelled checkout
+    /// drives it back there (store frame [m]; absent in records saved before issue 13's cancel).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkout_at: Option<[Real; 2]>,
     /// Monotonic change counter of the fleet (order of records) [–].
     pub seq: u64,
 }

@@ -1,4 +1,5 @@
-//! A trolley's running bill: read it, scan, void, check out; and collecting it at the pickup bay.
+//! A trolley's running bill: read it, scan, void, check out, cancel the checkout; and collecting
+//! it at the pickup bay.
 
 use axum::Json;
 use axum::Router;
@@ -11,16 +12,21 @@ use super::auth::{TrolleyAccess, TrolleyReaders, TrolleyScanners};
 use super::extract::AppJson;
 use crate::http::error::ApiError;
 use crate::runtime::bills::{BillAnswer, Bills, ScanAnswer};
-use crate::runtime::shop::{CheckoutAnswer, CollectAnswer, Shop};
+use crate::runtime::shop::{CancelAnswer, CheckoutAnswer, CollectAnswer, Shop};
 use crate::state::AppState;
 
-/// `/api/v1/trolleys/{n}/bill…`, `/api/v1/trolleys/{n}/checkout` and `…/collect`.
+/// `/api/v1/trolleys/{n}/bill…`, `/api/v1/trolleys/{n}/checkout`, `…/checkout/cancel` and
+/// `…/collect`.
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/api/v1/trolleys/{n}/bill", get(read))
         .route("/api/v1/trolleys/{n}/bill/scans", post(scan))
         .route("/api/v1/trolleys/{n}/bill/voids", post(void))
         .route("/api/v1/trolleys/{n}/checkout", post(checkout))
+        .route(
+            "/api/v1/trolleys/{n}/checkout/cancel",
+            post(cancel_checkout),
+        )
         .route("/api/v1/trolleys/{n}/collect", post(collect))
 }
 
@@ -74,6 +80,15 @@ async fn checkout(
     access: TrolleyAccess<TrolleyReaders>,
 ) -> Result<Json<CheckoutAnswer>, ApiError> {
     Ok(Json(shop.checkout(access.trolley).await?))
+}
+
+/// The customer cancelled the checkout: the bill opens again and the trolley leaves its queue
+/// for where checkout was pressed; a repeat answers `already_cancelled` (see `runtime::shop`).
+async fn cancel_checkout(
+    State(shop): State<Shop>,
+    access: TrolleyAccess<TrolleyReaders>,
+) -> Result<Json<CancelAnswer>, ApiError> {
+    Ok(Json(shop.cancel_checkout(access.trolley).await?))
 }
 
 /// The customer took the trolley at the pickup bay: the trip is released and the trolley drives

@@ -159,6 +159,8 @@ impl From<ShopError> for ApiError {
             | ShopError::TrolleyBusy(_)
             | ShopError::NotAtTill { .. }
             | ShopError::NotReadyForPickup { .. }
+            | ShopError::NotCancellable { .. }
+            | ShopError::NothingToCancel { .. }
             | ShopError::PaymentIdUsed { .. }) => ApiError::Conflict(e.to_string()),
             e @ (ShopError::BadScanId(_)
             | ShopError::BadPaymentId

@@ -15,7 +15,9 @@
 //! trips are reconciled with the bills, which are written first and may be ahead after a crash
 //! between the two writes: a submitted (or at-till) bill whose trolley has no trip is queued
 //! again; a trolley restored at its till, or still on its way there, whose latest bill is paid
-//! leaves for the pickup bay (a payment is taken only at the till: it had arrived).
+//! leaves for the pickup bay (a payment is taken only at the till: it had arrived); a trolley
+//! restored on its way to its queue or in it whose bill is open again (a cancelled checkout,
+//! `runtime::shop`) leaves the queue.
 //!
 //! Poses: a record carries the pose at its phase or queue change, which can be a whole aisle
 //! ago. A pose saver writes every moved trolley's pose each `TILLWAY_POSE_SAVE_MS` (default
@@ -301,6 +303,19 @@ async fn reconcile(fleet: &Fleet, db: &Db, bills: &Bills) -> anyhow::Result<()> 
                     ),
                     Err(e) => {
                         tracing::warn!(trolley.id = n, bill.id = bill, error = %e, "a submitted bill has no trip and cannot be queued now; checkout again queues it")
+                    }
+                }
+            }
+            // A cancel whose bill was reopened but whose trip was not (a crash in between).
+            "open" if matches!(v.phase.phase, Some(TripPhase::ToQueue | TripPhase::Queued)) => {
+                match fleet.cancel_checkout(n).await {
+                    Ok(()) => tracing::info!(
+                        trolley.id = n,
+                        bill.id = bill,
+                        "a queued trolley whose bill is open again left its queue"
+                    ),
+                    Err(e) => {
+                        tracing::warn!(trolley.id = n, error = %e, "a queued trolley with an open bill could not leave its queue")
                     }
                 }
             }

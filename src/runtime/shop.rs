@@ -22,6 +22,17 @@
 //! idempotency key as for scans (a press carries none, and "the trip is over" is the state a
 //! retry must find anyway).
 //!
+//! # Cancelling a checkout
+//! `POST /api/v1/trolleys/{n}/checkout/cancel` and the trolley's `cancel` button
+//! ([`Shop::cancel_checkout`]): while the trolley drives to its queue or waits in it, the bill
+//! opens again (`cancel_checkout` in its log, durable first) and then the fleet takes the trolley
+//! out of its queue and drives it back to where checkout was pressed (`shopping`). The bill goes
+//! first because it is what a restart trusts: a trolley found queued with an open bill is
+//! cancelled again by the reconciliation in `runtime::live`. Should the trolley be let into its
+//! till between the two steps, the bill is frozen again (`submit`) and the answer is 409. A
+//! repeat finds it `shopping` and answers `already_cancelled: true`; from `to_till` on it is 409.
+//! A free trolley whose bill stayed submitted (a refused checkout) just gets its bill opened.
+//!
 //! # Payments
 //! Idempotent on `payment_id`, also after the bill retired and after a restart: the `paid` log
 //! row carries the id in `bill_event.payment_id` (unique, migration 0005), looked up first. Then
@@ -39,7 +50,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::db::Db;
 use crate::domain::actor::Actor;
-use crate::domain::bill::{BillError, BillEvent, ScanId};
+use crate::domain::bill::{BillError, BillEvent, BillState, ScanId};
 use crate::domain::money::Minor;
 use crate::domain::till_queue::{QueueError, TillId};
 use crate::domain::trip::TripPhase;
@@ -73,6 +84,24 @@ pub enum ShopError {
         "trolley {trolley} is {phase}: only a trolley waiting at the pickup bay (ready_for_pickup) can be collected"
     )]
     NotReadyForPickup {
+        /// The trolley.
+        trolley: u32,
+        /// Where its trip is (`free (no trip)` without one).
+        phase: String,
+    },
+    /// Cancel: the trolley has been let into its till, or is past it.
+    #[error(
+        "trolley {trolley} is {phase}: a checkout can be cancelled only while the trolley drives to its till queue or waits in it (to_queue, queued)"
+    )]
+    NotCancellable {
+        /// The trolley.
+        trolley: u32,
+        /// Where its trip is.
+        phase: String,
+    },
+    /// Cancel: a free trolley with no checkout to undo.
+    #[error("trolley {trolley} is {phase} and its bill is not checked out: nothing to cancel")]
+    NothingToCancel {
         /// The trolley.
         trolley: u32,
         /// Where its trip is (`free (no trip)` without one).
@@ -228,6 +257,24 @@ pub struct CollectAnswer {
     pub already_collected: bool,
 }
 
+/// What a checkout cancel answers: the bill, open again, and where the trolley is now.
+#[derive(Debug, Clone, Serialize)]
+pub struct CancelAnswer {
+    /// The trolley.
+    pub trolley: u32,
+    /// Its phase now: `shopping` (driving back to where checkout was pressed), or `null` for a
+    /// free trolley whose refused checkout left its bill submitted.
+    pub phase: Option<TripPhase>,
+    /// Whether the checkout was cancelled before this call (a repeat: nothing changed).
+    pub already_cancelled: bool,
+    /// The bill, `open`.
+    pub bill: BillAnswer,
+}
+
+fn phase_name(p: Option<TripPhase>) -> String {
+    p.map_or("free (no trip)".to_owned(), |p| p.to_string())
+}
+
 /// The trip of a trolley that already has a till.
 fn assigned(p: &PhaseInfo) -> Option<TripAnswer> {
     let has_till = matches!(
@@ -316,6 +363,64 @@ impl Shop {
             Ok(()) => over(now, false).ok_or_else(|| refused(now)),
             // A concurrent collect released it first.
             Err(FleetError::Trip(_)) => over(now, true).ok_or_else(|| refused(now)),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// The customer cancels trolley `n`'s checkout (see the module doc).
+    pub async fn cancel_checkout(&self, n: i64) -> Result<CancelAnswer, ShopError> {
+        let fleet = self.live.fleet()?;
+        let number = number(n)?;
+        let answer = |phase, already_cancelled, bill| CancelAnswer {
+            trolley: number,
+            phase,
+            already_cancelled,
+            bill,
+        };
+        let before = fleet.trolley(number).await?.phase.phase;
+        match before {
+            Some(TripPhase::ToQueue | TripPhase::Queued) => {}
+            Some(TripPhase::Shopping) => {
+                return Ok(answer(before, true, self.bills.get(n).await?));
+            }
+            p if p.is_none_or(TripPhase::is_over) => {
+                // A refused checkout (no open till) left the bill submitted: open it again.
+                let bill = self.bills.get(n).await?;
+                if bill.view.state != BillState::Submitted {
+                    return Err(ShopError::NothingToCancel {
+                        trolley: number,
+                        phase: phase_name(p),
+                    });
+                }
+                let (_, bill) = self.bills.event(n, BillEvent::CancelCheckout).await?;
+                return Ok(answer(p, false, bill));
+            }
+            p => {
+                return Err(ShopError::NotCancellable {
+                    trolley: number,
+                    phase: phase_name(p),
+                });
+            }
+        }
+        let (_, bill) = self.bills.event(n, BillEvent::CancelCheckout).await?;
+        match fleet.cancel_checkout(number).await {
+            Ok(()) => {
+                let now = fleet.trolley(number).await?.phase.phase;
+                Ok(answer(now, false, bill))
+            }
+            Err(FleetError::Trip(_)) => {
+                let now = fleet.trolley(number).await?.phase.phase;
+                if now == Some(TripPhase::Shopping) {
+                    // A concurrent cancel won.
+                    return Ok(answer(now, true, self.bills.get(n).await?));
+                }
+                // Let into its till meanwhile: the cashier must find the bill frozen.
+                self.bills.event(n, BillEvent::Submit).await?;
+                Err(ShopError::NotCancellable {
+                    trolley: number,
+                    phase: phase_name(now),
+                })
+            }
             Err(e) => Err(e.into()),
         }
     }

@@ -6,6 +6,7 @@
 mod support;
 
 mod bills;
+mod cancel_return;
 mod cashier;
 mod codes;
 mod contract;

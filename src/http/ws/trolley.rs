@@ -22,6 +22,10 @@
 //! * `collected`: exactly `POST /api/v1/trolleys/{n}/collect` (the customer took the trolley at
 //!   the pickup bay; it drives back to the trolley bay). The answer arrives as `phase` events
 //!   (`released`, `returning`, `parked`); a refusal (not at the pickup bay) as an `error`.
+//! * `cancel`: exactly `POST /api/v1/trolleys/{n}/checkout/cancel` (the customer changed their
+//!   mind before the till: the bill opens again and the trolley drives back to where checkout
+//!   was pressed). The answer arrives as a `phase` event (`shopping`); a refusal (already
+//!   entering its till) as an `error`.
 //!
 //! **Protocol 2** (issue 11): after the first `phase` and `waypoint`, and every
 //! [`CLOCK_EVERY`], the server sends `{"type":"clock","server_ms"}` (the fleet's clock). A
@@ -336,6 +340,7 @@ enum Button {
     Checkout,
     Help,
     Collected,
+    Cancel,
 }
 
 struct TrolleyInbox {
@@ -393,6 +398,9 @@ impl Inbox for TrolleyInbox {
             FromTrolley::Button {
                 button: Button::Collected,
             } => self.collected().await,
+            FromTrolley::Button {
+                button: Button::Cancel,
+            } => self.cancel().await,
         }
     }
 }
@@ -440,6 +448,17 @@ impl TrolleyInbox {
     async fn collected(&self) -> Result<(), String> {
         self.shop
             .collect(i64::from(self.n))
+            .await
+            .map(|_| ())
+            .map_err(|e| ApiError::from(e).to_string())
+    }
+}
+
+impl TrolleyInbox {
+    /// The cancel button: what `POST /api/v1/trolleys/{n}/checkout/cancel` does (the same code).
+    async fn cancel(&self) -> Result<(), String> {
+        self.shop
+            .cancel_checkout(i64::from(self.n))
             .await
             .map(|_| ())
             .map_err(|e| ApiError::from(e).to_string())
@@ -500,6 +519,7 @@ mod tests {
             r#"{"type":"button","button":"checkout"}"#,
             r#"{"type":"button","button":"help"}"#,
             r#"{"type":"button","button":"collected"}"#,
+            r#"{"type":"button","button":"cancel"}"#,
             r#"{"type":"pose","x":1,"y":2,"heading_rad":0.5,"speed_mps":0.3,"t_ms":988790}"#,
             r#"{"type":"pose","x":1,"y":2,"heading_rad":0,"t_ms":-5}"#,
             r#"{"type":"clock","server_ms":1200,"device_ms":988856}"#,

@@ -99,6 +99,9 @@ pub enum Cmd {
     Taken(u32, Reply<u64>),
     /// A cashier reopened the bill: back to shopping, out of the queue.
     Reopen(u32, Reply<()>),
+    /// The customer cancelled the checkout: out of the queue, back to shopping where checkout
+    /// was pressed; answers how many records were sent to the persister by then.
+    CancelCheckout(u32, Reply<u64>),
     /// Drive a free or shopping trolley somewhere (demo, or sending it to the bay).
     DriveTo(u32, Point2<Real>, Reply<()>),
     /// Open a till (and move the back of long queues over).
@@ -136,6 +139,8 @@ struct Unit {
     lines: u32,
     target: Target,
     seq: u64,
+    /// Where checkout was pressed, for a cancel to drive back to (saved with every record).
+    checkout_at: Option<Point2<Real>>,
 }
 
 /// The controller task's state.
@@ -236,6 +241,7 @@ impl Controller {
                         lines: 0,
                         target: Target::None,
                         seq: 0,
+                        checkout_at: None,
                     },
                 );
                 // No record for a new, free trolley: at a restart it would overwrite the
@@ -261,6 +267,9 @@ impl Controller {
             }
             Cmd::Reopen(n, r) => {
                 let _ = r.send(self.reopen(n));
+            }
+            Cmd::CancelCheckout(n, r) => {
+                let _ = r.send(self.cancel_checkout(n).map(|()| self.sent));
             }
             Cmd::DriveTo(n, p, r) => {
                 let _ = r.send(self.drive_to(n, p));
@@ -335,6 +344,9 @@ impl Controller {
 
     fn start_shopping(&mut self, n: u32) -> Result<(), FleetError> {
         let u = self.unit(n)?;
+        if u.trip.is_none_or(|t| t.phase.is_over()) {
+            u.checkout_at = None;
+        }
         match u.trip.map(|t| t.phase) {
             None => {
                 u.trip = Some(Trip::new(n));
@@ -358,11 +370,17 @@ impl Controller {
         }
         let a = self.with_drive(|q, drive| q.checkout(n, lines, |t| drive(n, t)))?;
         self.bay.release(n);
+        let at = self
+            .units
+            .get(&n)
+            .and_then(|u| self.board.get(u.h.idx))
+            .map(|e| e.pos);
         let u = self.unit(n)?;
         if phase != Some(TripPhase::Shopping) {
             u.trip = Some(Trip::new(n));
         }
         u.lines = lines;
+        u.checkout_at = at;
         self.apply(n, TripEvent::Checkout { till: a.till })?;
         self.target_for_queue(n, a.till, a.slot);
         Ok(a)
@@ -464,6 +482,7 @@ impl Controller {
         self.apply(n, TripEvent::Released)?;
         if let Some(u) = self.units.get_mut(&n) {
             u.lines = 0;
+            u.checkout_at = None;
         }
         self.set_target(n, Target::None);
         self.send_home(n);
@@ -545,6 +564,24 @@ impl Controller {
         Ok(())
     }
 
+    /// The customer cancelled the checkout (see `Fleet::cancel_checkout`): only while the
+    /// trolley drives to its queue or waits in it; it leaves the queue (everyone behind moves
+    /// up as slots free) and drives back to where checkout was pressed, `shopping`.
+    fn cancel_checkout(&mut self, n: u32) -> Result<(), FleetError> {
+        let phase = self.unit(n)?.trip.map(|t| t.phase);
+        if !matches!(phase, Some(TripPhase::ToQueue | TripPhase::Queued)) {
+            return Err(phase_err(phase, "cancel the checkout"));
+        }
+        if let Err(e) = self.queues.withdraw(n) {
+            // A queued trip is always in a queue (restore reconciles the two); go on anyway.
+            tracing::warn!(trolley.id = n, error = %e, "a cancelled trolley was in no queue");
+        }
+        self.apply(n, TripEvent::CheckoutCancelled)?;
+        let back = self.units.get(&n).and_then(|u| u.checkout_at);
+        self.set_target(n, back.map_or(Target::None, Target::Free));
+        Ok(())
+    }
+
     fn drive_to(&mut self, n: u32, p: Point2<Real>) -> Result<(), FleetError> {
         let phase = self.unit(n)?.trip.map(|t| t.phase);
         if !free_or_shopping(phase) {
@@ -557,6 +594,10 @@ impl Controller {
             }
         }
         self.bay.release(n);
+        // Driven elsewhere: a cancelled checkout's way back is over.
+        if let Some(u) = self.units.get_mut(&n) {
+            u.checkout_at = None;
+        }
         self.set_target(n, Target::Free(p));
         Ok(())
     }
@@ -800,6 +841,7 @@ impl Controller {
                 y: p.y,
                 ..Pose::default()
             }),
+            checkout_at: u.checkout_at.map(|p| [p.x, p.y]),
             seq: self.record_seq,
         };
         self.save(Durable::Trip(rec));
@@ -924,6 +966,10 @@ impl Controller {
             let u = self.unit(*n)?;
             u.trip = r.trip;
             u.lines = r.lines;
+            u.checkout_at = r
+                .checkout_at
+                .filter(|p| p.iter().all(|v| v.is_finite()))
+                .map(|[x, y]| Point2::new(x, y));
         }
         self.restore_spots(&latest);
         // Reconcile: queued trips must be in a queue, queue entries must have a queued trip.
@@ -987,6 +1033,12 @@ impl Controller {
                 Some((TripPhase::Returning | TripPhase::Parked, _)) => trip
                     .and_then(|t| t.spot)
                     .map_or(Target::None, |s| Target::Bay(s as usize)),
+                // A cancelled checkout on its way back to where checkout was pressed.
+                Some((TripPhase::Shopping, _)) => self
+                    .units
+                    .get(&n)
+                    .and_then(|u| u.checkout_at)
+                    .map_or(Target::None, Target::Free),
                 _ => Target::None,
             };
             let target = match target {

@@ -439,6 +439,23 @@ impl Fleet {
     /// collect survives a crash right after it.
     pub async fn taken(&self, n: u32) -> Result<(), FleetError> {
         let sent = self.ask(|r| Cmd::Taken(n, r)).await?;
+        self.durable(sent).await
+    }
+
+    /// The customer cancelled trolley `n`'s checkout (its bill is open again): while it drives
+    /// to its queue or waits in it (`to_queue`, `queued`; else [`FleetError::Trip`]) it leaves
+    /// the queue, the trolleys behind it move up, and it drives back to where checkout was
+    /// pressed, `shopping`. The service's `Shop::cancel_checkout` calls it.
+    ///
+    /// Answers once the change is durable (the records it made are saved), like
+    /// [`Fleet::taken`].
+    pub async fn cancel_checkout(&self, n: u32) -> Result<(), FleetError> {
+        let sent = self.ask(|r| Cmd::CancelCheckout(n, r)).await?;
+        self.durable(sent).await
+    }
+
+    /// Waits until the persister has handled `sent` records.
+    async fn durable(&self, sent: u64) -> Result<(), FleetError> {
         let mut handled = self.inner.handled.clone();
         handled
             .wait_for(|&h| h >= sent)
