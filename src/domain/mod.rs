@@ -14,6 +14,8 @@
 //! * [`demo`] — the demo catalogue ([`demo::catalogue`]), [`demo::synthetic`] products for
 //!   load tests, and [`demo::code_to_scan`] (scale labels) for simulated shoppers.
 //! * [`trip`] — the trip state machine of one trolley use ([`trip::Trip`], [`trip::TripEvent`]).
+//! * [`abandoned`] — [`abandoned::OpenBills`]: the clock of open bills gone quiet (the
+//!   `abandoned` alert).
 //! * [`bay`] — [`bay::BayClaims`]: which trolley holds which spot of the trolley bay.
 //! * [`fleet`] — the fleet's durable records: [`fleet::Pose`], [`fleet::TripRecord`],
 //!   [`fleet::Durable`] (what the runtime saves and a restart reads back).
@@ -36,6 +38,7 @@
 //!    says 409 or 422. `apply` changes the in-memory bill at once: if the log write can fail,
 //!    apply to a clone and keep it only after the commit (or rebuild with `Bill::from_log`).
 
+pub mod abandoned;
 pub mod actor;
 pub mod audit;
 pub mod bay;
