@@ -590,6 +590,41 @@ paths:
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
+  /api/v1/trolleys/{n}/return:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [bills]
+      summary: Return a trolley left in the store; its open bill is closed as abandoned.
+      description: |
+        Issue 13, cashier or admin (typically after an `abandoned` alert). For a trolley that is
+        shopping (or free, or its trip over): its open bill, if it has one, is closed as
+        `abandoned` (an `abandon` entry in its log; kept, never paid, no receipt, never a sale;
+        the trolley's next scan opens a new bill), then its trip ends (`released`) and it
+        drives itself back to a free spot of the trolley bay (`returning`, then `parked`), as
+        after a collect. Returning it again (a retry) finds no open bill and the trip over
+        (`released`, `returning`, `parked`): 200 with `already_returned: true`, nothing changed
+        (a free trolley without a trip is simply sent to the bay). A trolley
+        mid-checkout or paid (`to_queue` … `ready_for_pickup`, or its bill `submitted`) is 409,
+        the `detail` naming its phase: cancel the checkout (or take payment) first. The bill is
+        closed durably before the trolley leaves, and the answer waits until its trip is saved;
+        a restart finishes a return that was cut off in between.
+      operationId: returnTrolley
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: Returned (or already returned); where the trolley is now.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Returned" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
   /api/v1/trolleys/{n}/collect:
     parameters:
       - $ref: "#/components/parameters/Trolley"
@@ -1853,7 +1888,10 @@ components:
       pattern: "^[!-~]+$"
       description: Made by the scanner, unique per bill (a UUID is fine).
     BillState:
-      enum: [open, submitted, at_till, paid]
+      description: |
+        `abandoned`: closed unpaid when the trolley, left in the store, was returned to the bay
+        (`POST /api/v1/trolleys/{n}/return`); final like `paid`, kept in the log, never a sale.
+      enum: [open, submitted, at_till, paid, abandoned]
     Line:
       type: object
       additionalProperties: false
@@ -2246,7 +2284,7 @@ components:
               trolley: { type: integer, minimum: 0 }
               kind: { $ref: "#/components/schemas/AlertKind" }
               since_ms:
-                description: For `bill_long` when the trolley reached its till, for `pickup_long` when it reached the pickup bay, else when the alert was raised [ms since the Unix epoch].
+                description: For `bill_long` when the trolley reached its till, for `pickup_long` when it reached the pickup bay, for `abandoned` the open bill's latest change, else when the alert was raised [ms since the Unix epoch].
                 type: integer
                 minimum: 0
     WsFleetWaypoint:
@@ -2316,12 +2354,16 @@ components:
         (the customer pressed help),
         `bill_long` (the trolley has stood at its till longer than `TILLWAY_BILL_LONG_MS`,
         default 5 min), `pickup_long` (the trolley has waited at the pickup bay, uncollected,
-        longer than `TILLWAY_PICKUP_LONG_MS`, default 10 min; raised once per stay). An alert
+        longer than `TILLWAY_PICKUP_LONG_MS`, default 10 min; raised once per stay), `abandoned`
+        (the trolley's open bill has had no scan for `TILLWAY_ABANDONED_MS`, default 30 min; its
+        `since_ms` is the bill's latest change; raised once per quiet spell; a cashier may
+        `POST /api/v1/trolleys/{n}/return` it). An alert
         holds until: `pose_recovered` for `stale_pose`; the trolley leaving `at_till` for
         `bill_long`; the trolley leaving `ready_for_pickup` (collected) for `pickup_long`;
-        `unstuck` or the trolley's next phase for `stuck`; `on_plan` for `off_plan`; the
+        `unstuck` or the trolley's next phase for `stuck`; the trolley's next `bill` event (a
+        scan, a checkout, its return) for `abandoned`; `on_plan` for `off_plan`; the
         trolley's next phase for `unreachable` and `help`.
-      enum: [stale_pose, pose_recovered, unreachable, stuck, unstuck, off_plan, on_plan, help, bill_long, pickup_long]
+      enum: [stale_pose, pose_recovered, unreachable, stuck, unstuck, off_plan, on_plan, help, bill_long, pickup_long, abandoned]
     Person:
       description: A person on the floor, as the planners avoid them and the map draws them.
       type: object
@@ -2447,6 +2489,24 @@ components:
           type: boolean
           description: The trolley was already shopping before this call (a repeat); nothing changed.
         bill: { $ref: "#/components/schemas/Bill" }
+    Returned:
+      description: What `POST /api/v1/trolleys/{n}/return` answers.
+      type: object
+      additionalProperties: false
+      required: [trolley, phase, abandoned_bill, already_returned]
+      properties:
+        trolley: { type: integer, minimum: 1 }
+        phase:
+          description: |
+            Where the trolley is now: `returning` (to its bay spot), `released` (every spot is
+            held: it waits for one) or `parked`.
+          enum: [released, returning, parked]
+        abandoned_bill:
+          type: [integer, "null"]
+          description: The bill this call closed as abandoned; null when it had none open.
+        already_returned:
+          type: boolean
+          description: The trolley was returned before this call (a repeat); nothing changed.
     Collected:
       description: What `POST /api/v1/trolleys/{n}/collect` answers.
       type: object

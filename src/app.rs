@@ -102,9 +102,13 @@ impl Application {
             devices.clone(),
             db.clone(),
             bills.clone(),
+            events.clone(),
             config.pose_save,
-            config.bill_long,
-            config.pickup_long,
+            crate::runtime::alerts::StayLimits {
+                bill_long: config.bill_long,
+                pickup_long: config.pickup_long,
+                abandoned: config.abandoned,
+            },
             shutdown.clone(),
             tasks.clone(),
         )

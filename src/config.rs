@@ -102,6 +102,9 @@ pub struct Config {
     /// A trolley waiting at the pickup bay longer than this raises a `pickup_long` alert
     /// (`TILLWAY_PICKUP_LONG_MS`, wall time).
     pub pickup_long: Duration,
+    /// A trolley whose open bill has had no scan for this long raises an `abandoned` alert
+    /// (`TILLWAY_ABANDONED_MS`, wall time).
+    pub abandoned: Duration,
 }
 
 /// Logins, origins and abuse limits.
@@ -270,6 +273,7 @@ impl Config {
             bill_long: Duration::from_millis(parse(&get, "TILLWAY_BILL_LONG_MS", 300_000)?),
             store: store_config(&get)?,
             pickup_long: Duration::from_millis(parse(&get, "TILLWAY_PICKUP_LONG_MS", 600_000)?),
+            abandoned: Duration::from_millis(parse(&get, "TILLWAY_ABANDONED_MS", 1_800_000)?),
         };
         positive("TILLWAY_WS_MAX_MESSAGE_BYTES", cfg.ws.max_message_bytes)?;
         positive("TILLWAY_WS_MESSAGES_PER_S", cfg.ws.messages_per_s as usize)?;
@@ -289,6 +293,7 @@ impl Config {
             "TILLWAY_PICKUP_LONG_MS",
             cfg.pickup_long.as_millis() as usize,
         )?;
+        positive("TILLWAY_ABANDONED_MS", cfg.abandoned.as_millis() as usize)?;
         Ok(cfg)
     }
 
@@ -634,6 +639,19 @@ mod tests {
             with(&[("TILLWAY_SIM_SHOPPERS", "many")]).err().unwrap().key,
             "TILLWAY_SIM_SHOPPERS"
         );
+    }
+
+    #[test]
+    fn issue_13_abandoned_defaults_to_thirty_minutes() {
+        assert_eq!(with(&[]).unwrap().abandoned, Duration::from_secs(1_800));
+        let c = with(&[("TILLWAY_ABANDONED_MS", "900")]).unwrap();
+        assert_eq!(c.abandoned, Duration::from_millis(900));
+        for bad in ["0", "-1", "soon"] {
+            assert_eq!(
+                with(&[("TILLWAY_ABANDONED_MS", bad)]).err().unwrap().key,
+                "TILLWAY_ABANDONED_MS"
+            );
+        }
     }
 
     #[test]

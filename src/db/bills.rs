@@ -53,12 +53,16 @@ pub enum HeaderChange {
 }
 
 const MAX_ID: &str = "select coalesce(max(id), 0) from bill";
-const LIVE: &str =
-    "select id, trolley, currency from bill where state <> 'paid' order by trolley, id";
+// Paid and abandoned bills are final: retired, never loaded as a trolley's current bill.
+const LIVE: &str = "select id, trolley, currency from bill \
+     where state not in ('paid', 'abandoned') order by trolley, id";
 const LIVE_EVENTS: &str = "select e.bill_id, e.event from bill_event e \
-     join bill b on b.id = e.bill_id where b.state <> 'paid' order by e.bill_id, e.seq";
+     join bill b on b.id = e.bill_id where b.state not in ('paid', 'abandoned') \
+     order by e.bill_id, e.seq";
 const CURRENT: &str = "select id, trolley, currency from bill \
-     where trolley = $1 and state <> 'paid' order by id desc limit 1";
+     where trolley = $1 and state not in ('paid', 'abandoned') order by id desc limit 1";
+const OPEN_SINCE: &str = "select b.trolley, max(e.created_ms) from bill b \
+     join bill_event e on e.bill_id = b.id where b.state = 'open' group by b.trolley";
 const EVENTS: &str = "select event from bill_event where bill_id = $1 order by seq";
 const INSERT_BILL: &str = "insert into bill (id, trolley, state, currency, opened_ms, updated_ms) \
      values ($1, $2, $3, $4, $5, $5)";
@@ -88,6 +92,12 @@ pub async fn live(db: &Db) -> Result<Vec<(BillRow, Vec<String>)>, sqlx::Error> {
             (b, ev)
         })
         .collect())
+}
+
+/// Every open bill's trolley and the time of its latest log entry [ms since the Unix epoch]:
+/// the abandoned clock (`domain::abandoned`) after a restart or a lag.
+pub async fn open_since(db: &Db) -> Result<Vec<(i64, i64)>, sqlx::Error> {
+    sqlx::query_as(OPEN_SINCE).fetch_all(db.pool()).await
 }
 
 /// The current (unpaid) bill of a trolley with its JSON events.

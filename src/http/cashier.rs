@@ -23,10 +23,12 @@ use crate::runtime::audit::{AuditAnswer, Audits, BillLog};
 use crate::runtime::bills::{Bills, ScanAnswer};
 use crate::runtime::fleet::Fleet;
 use crate::runtime::live::Live;
+use crate::runtime::shop::{ReturnAnswer, Shop};
 use crate::state::AppState;
 
 /// `/api/v1/trolleys/{n}/audit`, `/api/v1/trolleys/{n}/bill/log`,
-/// `/api/v1/trolleys/{n}/bill/cashier-voids`, `/api/v1/people`, and the page `/display`.
+/// `/api/v1/trolleys/{n}/bill/cashier-voids`, `/api/v1/trolleys/{n}/return`, `/api/v1/people`,
+/// and the page `/display`.
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/api/v1/trolleys/{n}/audit", get(audit))
@@ -35,6 +37,7 @@ pub fn router() -> Router<AppState> {
             "/api/v1/trolleys/{n}/bill/cashier-voids",
             post(cashier_void),
         )
+        .route("/api/v1/trolleys/{n}/return", post(return_trolley))
         .route("/api/v1/people", get(people))
         .route_service(
             "/display",
@@ -71,6 +74,15 @@ async fn audit(
     access: TrolleyAccess<Cashiers>,
 ) -> Result<Json<AuditAnswer>, ApiError> {
     Ok(Json(audits.audit(&db, &bills, access.trolley).await?))
+}
+
+/// A trolley left in the store: its open bill is closed as abandoned and it drives back to the
+/// trolley bay; a repeat answers `already_returned` (see `runtime::shop`).
+async fn return_trolley(
+    State(shop): State<Shop>,
+    access: TrolleyAccess<Cashiers>,
+) -> Result<Json<ReturnAnswer>, ApiError> {
+    Ok(Json(shop.return_trolley(access.trolley).await?))
 }
 
 async fn log(

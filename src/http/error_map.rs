@@ -161,6 +161,7 @@ impl From<ShopError> for ApiError {
             | ShopError::NotReadyForPickup { .. }
             | ShopError::NotCancellable { .. }
             | ShopError::NothingToCancel { .. }
+            | ShopError::NotReturnable { .. }
             | ShopError::PaymentIdUsed { .. }) => ApiError::Conflict(e.to_string()),
             e @ (ShopError::BadScanId(_)
             | ShopError::BadPaymentId

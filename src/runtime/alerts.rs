@@ -20,6 +20,14 @@
 //! | `off_plan`    | `on_plan` for the trolley                                     |
 //! | `help`        | the trolley's phase changes (somebody dealt with its trip)    |
 //!
+//! | `abandoned`   | the trolley's bill changes (a scan, a checkout, a return)     |
+//!
+//! `abandoned` follows the bills, not the trips: [`watch_bills`] keeps the clock of every open
+//! bill (`domain::abandoned`) from the bill writer's committed changes, and raises it for a bill
+//! with no change for `TILLWAY_ABANDONED_MS` (default 30 min, wall time), once per quiet spell,
+//! `since_ms` its latest change. At start and after a lag it reads the clocks from the bill log
+//! (`db::bills::open_since`), so a restart keeps counting from the last scan.
+//!
 //! Dashboards apply the same rules to the live events, so an open page and one opened later
 //! agree. On a lag the watcher rebuilds its clocks from a fleet snapshot; after a restart a
 //! trolley found at its till (or the pickup bay) starts its clock at the restart (the arrival
@@ -38,7 +46,11 @@ use tokio::sync::broadcast::error::RecvError;
 use tokio::time::{MissedTickBehavior, interval};
 use tokio_util::sync::CancellationToken;
 
+use crate::db::Db;
+use crate::domain::abandoned::OpenBills;
+use crate::domain::bill::BillState;
 use crate::domain::trip::TripPhase;
+use crate::runtime::events::{Event, EventHub};
 use crate::runtime::fleet::{AlertKind, Fleet, FleetEvent, PhaseInfo};
 
 /// One alert that is active now, as the dashboard's snapshot lists it.
@@ -97,6 +109,9 @@ impl Alerts {
             AlertKind::PoseRecovered => self.clear(trolley, &[AlertKind::StalePose]),
             AlertKind::Unstuck => self.clear(trolley, &[AlertKind::Stuck]),
             AlertKind::OnPlan => self.clear(trolley, &[AlertKind::OffPlan]),
+            // Recorded by `watch_bills` as it raises it (it also ends it; taking the event here
+            // too could bring back one it ended meanwhile).
+            AlertKind::Abandoned => {}
             kind => self.raise(trolley, kind, now_ms()),
         }
     }
@@ -115,6 +130,8 @@ pub struct StayLimits {
     pub bill_long: Duration,
     /// At the pickup bay (`pickup_long`, `TILLWAY_PICKUP_LONG_MS`).
     pub pickup_long: Duration,
+    /// With an open bill and no scan (`abandoned`, `TILLWAY_ABANDONED_MS`).
+    pub abandoned: Duration,
 }
 
 impl StayLimits {
@@ -267,6 +284,79 @@ pub async fn watch(fleet: Fleet, alerts: Alerts, limits: StayLimits, shutdown: C
     }
 }
 
+/// The abandoned watcher: follows the committed bill changes of `events` into the clocks of
+/// `domain::abandoned` and raises `abandoned` through `fleet` (see the module doc), until
+/// `shutdown`.
+pub async fn watch_bills(
+    fleet: Fleet,
+    alerts: Alerts,
+    events: EventHub,
+    db: Db,
+    limit: Duration,
+    shutdown: CancellationToken,
+) {
+    let mut rx = events.subscribe(); // before reading the log: nothing falls in between
+    let limit_ms = u64::try_from(limit.as_millis()).unwrap_or(u64::MAX);
+    let mut open = OpenBills::new(limit_ms);
+    resync_bills(&db, &mut open, &alerts).await;
+    let mut tick = interval(check_every(limit));
+    tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            () = shutdown.cancelled() => return,
+            ev = rx.recv() => match ev {
+                Ok(Event::Bill { trolley, state, .. }) => {
+                    let Ok(n) = u32::try_from(trolley) else { continue };
+                    let over = if state == BillState::Open {
+                        open.changed(n, now_ms())
+                    } else {
+                        open.closed(n)
+                    };
+                    if over {
+                        alerts.clear(n, &[AlertKind::Abandoned]);
+                    }
+                }
+                Err(RecvError::Lagged(missed)) => {
+                    tracing::debug!(missed, "the abandoned watcher lagged; resyncing");
+                    rx = rx.resubscribe();
+                    resync_bills(&db, &mut open, &alerts).await;
+                }
+                Err(RecvError::Closed) => return,
+            },
+            _ = tick.tick() => {
+                for (n, since_ms) in open.due(now_ms()) {
+                    // Recorded before it is sent (see `Watch::check`).
+                    alerts.raise(n, AlertKind::Abandoned, since_ms);
+                    tracing::info!(
+                        trolley.id = n,
+                        quiet_ms = now_ms().saturating_sub(since_ms),
+                        "trolley {n}'s open bill has had no scan for long"
+                    );
+                    if fleet.alert(n, AlertKind::Abandoned).is_err() {
+                        alerts.clear(n, &[AlertKind::Abandoned]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The clocks from the bill log; ends the alerts of bills that changed or closed unseen.
+async fn resync_bills(db: &Db, open: &mut OpenBills, alerts: &Alerts) {
+    match crate::db::bills::open_since(db).await {
+        Ok(rows) => {
+            let rows = rows.into_iter().filter_map(|(t, ms)| {
+                Some((u32::try_from(t).ok()?, u64::try_from(ms).unwrap_or(0)))
+            });
+            for n in open.reset(rows) {
+                alerts.clear(n, &[AlertKind::Abandoned]);
+            }
+        }
+        // The clocks go on from the events; the next lag (or restart) reads them again.
+        Err(e) => tracing::warn!(error = %e, "reading the open bills' clocks failed"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -286,6 +376,7 @@ mod tests {
             limits: StayLimits {
                 bill_long: Duration::from_secs(300),
                 pickup_long: Duration::from_secs(600),
+                abandoned: Duration::from_secs(1_800),
             },
             seen: BTreeMap::new(),
         }

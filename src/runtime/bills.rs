@@ -144,8 +144,9 @@ pub enum Cmd {
         /// Where the answer goes.
         reply: Reply<BillAnswer>,
     },
-    /// Any other bill event (cashier reopen or void, at-till, payment), for the routes of
-    /// later issues. A payment retires the bill: the trolley's next scan opens a new one.
+    /// Any other bill event (cashier reopen or void, at-till, payment, cancelled checkout,
+    /// abandon). A payment or an abandon retires the bill: the trolley's next scan opens a new
+    /// one.
     Event {
         /// The trolley.
         trolley: i64,
@@ -606,7 +607,8 @@ impl Writer {
                 event,
                 reply,
             } => {
-                let paid = matches!(event, BillEvent::Paid { .. });
+                // Paid and abandoned bills are final: retired like a payment.
+                let paid = matches!(event, BillEvent::Paid { .. } | BillEvent::Abandon);
                 let result = self
                     .apply(trolley, event, batch)
                     .map_err(WriterError::from)
@@ -615,10 +617,13 @@ impl Writer {
                     stats.refused.fetch_add(1, Relaxed);
                 }
                 let retire = paid
-                    && self
-                        .live
-                        .get(&trolley)
-                        .is_some_and(|l| l.bill.state() == crate::domain::bill::BillState::Paid);
+                    && self.live.get(&trolley).is_some_and(|l| {
+                        matches!(
+                            l.bill.state(),
+                            crate::domain::bill::BillState::Paid
+                                | crate::domain::bill::BillState::Abandoned
+                        )
+                    });
                 if retire && let Some(l) = self.live.remove(&trolley) {
                     // The next command of this trolley starts a new bill (a new id); if the
                     // commit fails, reload() brings the unpaid one back.

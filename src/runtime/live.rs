@@ -17,7 +17,8 @@
 //! again; a trolley restored at its till, or still on its way there, whose latest bill is paid
 //! leaves for the pickup bay (a payment is taken only at the till: it had arrived); a trolley
 //! restored on its way to its queue or in it whose bill is open again (a cancelled checkout,
-//! `runtime::shop`) leaves the queue.
+//! `runtime::shop`) leaves the queue; a shopping (or tripless) trolley whose latest bill is
+//! abandoned (a return cut off) goes back to the bay.
 //!
 //! Poses: a record carries the pose at its phase or queue change, which can be a whole aisle
 //! ago. A pose saver writes every moved trolley's pose each `TILLWAY_POSE_SAVE_MS` (default
@@ -43,6 +44,7 @@ use crate::domain::trip::TripPhase;
 use crate::runtime::alerts::{self, Alerts};
 use crate::runtime::bills::Bills;
 use crate::runtime::devices::Devices;
+use crate::runtime::events::EventHub;
 use crate::runtime::fleet::{Fleet, FleetConfig, FleetError, FleetEvent, Pose};
 use crate::runtime::map::{CurrentMap, StoreMapHandle};
 use crate::runtime::trips::DbTripStore;
@@ -81,8 +83,9 @@ impl Live {
     /// Starts the fleet now if a map exists, else as soon as one is stored; then follows the
     /// map's new versions until `shutdown`. Trolleys are those `devices` knows; trips and
     /// queues are saved to and restored from `db`, and reconciled with `bills`. A trolley at
-    /// its till longer than `bill_long` raises a `bill_long` alert, one at the pickup bay longer
-    /// than `pickup_long` a `pickup_long` alert (see `runtime::alerts`).
+    /// its till longer than `limits.bill_long` raises a `bill_long` alert, one at the pickup bay
+    /// longer than `limits.pickup_long` a `pickup_long` alert, one whose open bill (as `events`
+    /// tell) has had no scan for `limits.abandoned` an `abandoned` alert (see `runtime::alerts`).
     #[allow(clippy::too_many_arguments)]
     pub async fn start(
         cfg: FleetConfig,
@@ -90,9 +93,9 @@ impl Live {
         devices: Devices,
         db: Db,
         bills: Bills,
+        events: EventHub,
         pose_save: Duration,
-        bill_long: Duration,
-        pickup_long: Duration,
+        limits: alerts::StayLimits,
         shutdown: CancellationToken,
         tasks: TaskTracker,
     ) -> anyhow::Result<Self> {
@@ -107,10 +110,8 @@ impl Live {
             db,
             bills,
             pose_save,
-            limits: alerts::StayLimits {
-                bill_long,
-                pickup_long,
-            },
+            events,
+            limits,
             alerts: live.alerts.clone(),
             shutdown: shutdown.clone(),
             tasks: tasks.clone(),
@@ -189,6 +190,7 @@ struct Starter {
     devices: Devices,
     db: Db,
     bills: Bills,
+    events: EventHub,
     pose_save: Duration,
     limits: alerts::StayLimits,
     alerts: Alerts,
@@ -257,6 +259,14 @@ impl Starter {
             self.limits,
             self.shutdown.clone(),
         ));
+        self.tasks.spawn(alerts::watch_bills(
+            fleet.clone(),
+            self.alerts.clone(),
+            self.events.clone(),
+            self.db.clone(),
+            self.limits.abandoned,
+            self.shutdown.clone(),
+        ));
         self.tasks.spawn(bills_follow(
             fleet.clone(),
             self.bills.clone(),
@@ -316,6 +326,20 @@ async fn reconcile(fleet: &Fleet, db: &Db, bills: &Bills) -> anyhow::Result<()> 
                     ),
                     Err(e) => {
                         tracing::warn!(trolley.id = n, error = %e, "a queued trolley with an open bill could not leave its queue")
+                    }
+                }
+            }
+            // A return whose bill was closed but whose trip was not (a crash in between).
+            // (A trolley used with a scanner alone has no trip while its customer shops.)
+            "abandoned" if v.phase.phase.is_none_or(|p| p == TripPhase::Shopping) => {
+                match fleet.send_back(n).await {
+                    Ok(()) => tracing::info!(
+                        trolley.id = n,
+                        bill.id = bill,
+                        "a trolley whose bill was abandoned went back to the bay"
+                    ),
+                    Err(e) => {
+                        tracing::warn!(trolley.id = n, error = %e, "an abandoned trolley could not go back to the bay")
                     }
                 }
             }

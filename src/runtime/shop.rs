@@ -33,6 +33,16 @@
 //! repeat finds it `shopping` and answers `already_cancelled: true`; from `to_till` on it is 409.
 //! A free trolley whose bill stayed submitted (a refused checkout) just gets its bill opened.
 //!
+//! # Returning an abandoned trolley
+//! `POST /api/v1/trolleys/{n}/return` (cashier, admin; [`Shop::return_trolley`]): a trolley
+//! left in the store, shopping or free, with an open bill. The bill is closed as `abandoned`
+//! first (durable, kept in the log, never paid, no receipt), then the fleet ends its trip and
+//! sends it to the trolley bay (`returning`, `parked`), as after a collect; a restart that finds
+//! a shopping trolley whose latest bill is abandoned sends it (`runtime::live`). A trolley
+//! mid-checkout or paid (its trip under way, or its bill submitted) is 409. A repeat finds no
+//! open bill and the trip over (`released`, `returning`, `parked`): `already_returned: true`,
+//! nothing changed.
+//!
 //! # Payments
 //! Idempotent on `payment_id`, also after the bill retired and after a restart: the `paid` log
 //! row carries the id in `bill_event.payment_id` (unique, migration 0005), looked up first. Then
@@ -105,6 +115,16 @@ pub enum ShopError {
         /// The trolley.
         trolley: u32,
         /// Where its trip is (`free (no trip)` without one).
+        phase: String,
+    },
+    /// Return: the trolley's trip is under way or its bill is checked out or paid.
+    #[error(
+        "trolley {trolley} is {phase}: only a trolley left while shopping (or free) can be returned; one that checked out must be cancelled or paid first"
+    )]
+    NotReturnable {
+        /// The trolley.
+        trolley: u32,
+        /// Where its trip is, or its bill's state.
         phase: String,
     },
     /// Payment: `payment_id` is not 1 to 64 printable ASCII characters.
@@ -271,6 +291,20 @@ pub struct CancelAnswer {
     pub bill: BillAnswer,
 }
 
+/// What a return answers: where the trolley is now and the bill it closed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct ReturnAnswer {
+    /// The trolley.
+    pub trolley: u32,
+    /// Its phase now: `returning` (to its bay spot), `released` (every spot is held: it waits
+    /// for one), or `parked`.
+    pub phase: Option<TripPhase>,
+    /// The bill closed as abandoned by this call (`None`: it had none open).
+    pub abandoned_bill: Option<i64>,
+    /// Whether the trolley was returned before this call (a repeat: nothing changed).
+    pub already_returned: bool,
+}
+
 fn phase_name(p: Option<TripPhase>) -> String {
     p.map_or("free (no trip)".to_owned(), |p| p.to_string())
 }
@@ -423,6 +457,51 @@ impl Shop {
             }
             Err(e) => Err(e.into()),
         }
+    }
+
+    /// A cashier returns trolley `n`, left in the store (see the module doc).
+    pub async fn return_trolley(&self, n: i64) -> Result<ReturnAnswer, ShopError> {
+        let fleet = self.live.fleet()?;
+        let number = number(n)?;
+        let before = fleet.trolley(number).await?.phase.phase;
+        let refused = |phase: String| ShopError::NotReturnable {
+            trolley: number,
+            phase,
+        };
+        if !before.is_none_or(|p| p == TripPhase::Shopping || p.is_over()) {
+            return Err(refused(phase_name(before)));
+        }
+        let bill = self.bills.get(n).await?;
+        let abandoned_bill = match (bill.view.state, bill.id) {
+            (BillState::Open, Some(id)) => {
+                self.bills.event(n, BillEvent::Abandon).await?;
+                Some(id)
+            }
+            (BillState::Open, None) => None,
+            (state, _) => {
+                return Err(refused(format!(
+                    "{} (its bill is {state})",
+                    phase_name(before)
+                )));
+            }
+        };
+        let already_returned = abandoned_bill.is_none() && before.is_some_and(TripPhase::is_over);
+        match fleet.send_back(number).await {
+            Ok(()) => {}
+            // Checked out meanwhile (its bill, closed, cannot be): refuse as if it had been.
+            Err(FleetError::Trip(_)) => {
+                let now = fleet.trolley(number).await?.phase.phase;
+                return Err(refused(phase_name(now)));
+            }
+            Err(e) => return Err(e.into()),
+        }
+        let phase = fleet.trolley(number).await?.phase.phase;
+        Ok(ReturnAnswer {
+            trolley: number,
+            phase,
+            abandoned_bill,
+            already_returned,
+        })
     }
 
     /// A scanner scans `code` into trolley `n`'s bill.

@@ -331,6 +331,8 @@ function onEvent(msg) {
       loadMap();
       return;
     case 'bill':
+      // Any committed change of its bill (a scan, a checkout, a return) ends `abandoned`.
+      removeAlert('abandoned', msg.trolley);
       setBill(msg);
       state.audits.delete(msg.trolley);
       if (inLine(msg.trolley)) ensureAudit(msg.trolley);
@@ -383,6 +385,7 @@ const ALERT_TEXT = {
   help: (n) => `Trolley ${n}: the customer asks for help`,
   bill_long: (n, since) => `Trolley ${n}: bill open at the till for ${duration(Date.now() - since)}`,
   pickup_long: (n, since) => `Trolley ${n}: waiting at the pickup bay for ${duration(Date.now() - since)}`,
+  abandoned: (n, since) => `Trolley ${n}: no scan for ${duration(Date.now() - since)} — left in the store?`,
 };
 
 function addAlert(kind, trolley, since) {

@@ -1,6 +1,7 @@
 //! Issue 13, changing one's mind and leaving: `POST /api/v1/trolleys/{n}/checkout/cancel` (the
 //! bill opens again, the trolley leaves its queue and drives back to where checkout was
-//! pressed) with its roles, repeats and refusals.
+//! pressed) with its roles, repeats and refusals; the `abandoned` alert and `POST
+//! /api/v1/trolleys/{n}/return`, on both databases.
 
 use std::time::Duration;
 
@@ -179,4 +180,196 @@ async fn checkout_cancel_roles_repeats_and_refusals(app: TestApp) {
     assert_eq!(r.status, 200, "{}", r.text);
     assert_eq!(r.body["state"], "submitted");
     until_phase(&app, 2, &["to_queue", "queued"], WAIT).await;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+const ABANDONED_MS: u64 = 1_500;
+const ABANDONED_SETTINGS: &[(&str, &str)] = &[
+    ("TILLWAY_SIM_SPEED", "10"),
+    ("TILLWAY_TICK_MS", "50"),
+    ("TILLWAY_ABANDONED_MS", "1500"),
+];
+
+async fn return_trolley(app: &TestApp, n: i64, token: &str) -> Reply {
+    app.call(
+        "POST",
+        &format!("/api/v1/trolleys/{n}/return"),
+        Some(token),
+        None,
+    )
+    .await
+}
+
+async fn dashboard(app: &TestApp) -> (crate::socket::Ws, Value) {
+    let mut ws = crate::socket::Ws::connect(app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .expect("the dashboard upgrade");
+    let snap = ws.next().await;
+    assert_eq!(snap["type"], "snapshot", "{snap}");
+    (ws, snap)
+}
+
+fn abandoned_of(snap: &Value, n: i64) -> Option<&Value> {
+    snap["alerts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a["trolley"] == n && a["kind"] == "abandoned")
+}
+
+async fn scan(app: &TestApp, n: i64, id: &str) {
+    let (_, code) = crate::support::demo::bananas();
+    let r = app
+        .post(
+            &format!("/api/v1/trolleys/{n}/bill/scans"),
+            &app.scanner(n),
+            json!({"scan_id": id, "code": code}),
+        )
+        .await;
+    assert_eq!(r.status, 201, "{}", r.text);
+}
+
+/// Issue 13: a trolley whose open bill has had no scan for `TILLWAY_ABANDONED_MS` raises one
+/// `abandoned` alert (a scan ends it and starts the clock again); a cashier returns it: its bill
+/// is closed as abandoned (kept, never paid, no receipt), it drives back to the bay and parks,
+/// the alert ends; a repeat changes nothing, a trolley mid-checkout is 409, and a restart keeps
+/// it all.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_13_an_abandoned_trolley_is_returned_to_the_bay_sqlite() {
+    let app = TestApp::spawn_with(Engine::Sqlite, ABANDONED_SETTINGS).await;
+    an_abandoned_trolley_is_returned_to_the_bay(app.expect("sqlite always runs")).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_13_an_abandoned_trolley_is_returned_to_the_bay_postgres() {
+    if let Some(app) = TestApp::spawn_with(Engine::Postgres, ABANDONED_SETTINGS).await {
+        an_abandoned_trolley_is_returned_to_the_bay(app).await;
+    }
+}
+
+async fn an_abandoned_trolley_is_returned_to_the_bay(app: TestApp) {
+    let n: i64 = 4;
+    let (mut ws, snap) = dashboard(&app).await;
+    assert_eq!(snap["alerts"], json!([]));
+    scan(&app, n, "a-1").await;
+    let scanned = Instant::now();
+    let alert = ws
+        .until("an abandoned alert", WAIT, |m| m["type"] == "alert")
+        .await;
+    assert_eq!(
+        alert,
+        json!({"type": "alert", "trolley": n, "kind": "abandoned"})
+    );
+    let quiet = scanned.elapsed();
+    assert!(
+        quiet >= Duration::from_millis(ABANDONED_MS - 200),
+        "abandoned after {quiet:?}, the limit is {ABANDONED_MS} ms"
+    );
+    let (_b, later) = dashboard(&app).await;
+    assert!(abandoned_of(&later, n).is_some(), "{}", later["alerts"]);
+    // A scan ends it; the quiet that follows raises it again.
+    scan(&app, n, "a-2").await;
+    let (_c, after_scan) = dashboard(&app).await;
+    assert!(
+        abandoned_of(&after_scan, n).is_none(),
+        "{}",
+        after_scan["alerts"]
+    );
+    ws.until("abandoned again", WAIT, |m| {
+        m["type"] == "alert" && m["trolley"] == n && m["kind"] == "abandoned"
+    })
+    .await;
+    // Staff only; a trolley mid-checkout cannot be returned.
+    assert_eq!(return_trolley(&app, n, &app.scanner(n)).await.status, 403);
+    fill(&app, 5).await;
+    assert_eq!(check_out(&app, 5).await.status, 200);
+    let r = return_trolley(&app, 5, &app.cashier()).await;
+    assert_eq!(r.status, 409, "{}", r.text);
+    assert!(
+        detail(&r).contains("trolley 5 is to_queue")
+            && detail(&r).contains("must be cancelled or paid first"),
+        "{}",
+        r.text
+    );
+    // The cashier returns trolley 4.
+    let bill_id = app
+        .get(&format!("/api/v1/trolleys/{n}/bill"), &app.cashier())
+        .await
+        .body["id"]
+        .as_i64()
+        .expect("a bill");
+    let r = return_trolley(&app, n, &app.cashier()).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    assert_eq!(r.body["abandoned_bill"], bill_id);
+    assert_eq!(r.body["already_returned"], false);
+    // (A free trolley stands in the bay: it may be back on a spot by the time of the answer.)
+    assert!(
+        matches!(
+            r.body["phase"].as_str(),
+            Some("returning" | "released" | "parked")
+        ),
+        "{}",
+        r.text
+    );
+    // The bill is kept, abandoned, never paid; the trolley's next bill is a new, empty one.
+    let closed = app
+        .get(&format!("/api/v1/bills/{bill_id}"), &app.cashier())
+        .await;
+    assert_eq!(closed.status, 200, "{}", closed.text);
+    assert_eq!(closed.body["state"], "abandoned");
+    assert_eq!(closed.body["item_count"], 2);
+    assert!(closed.body.get("payment").is_none(), "{}", closed.text);
+    let receipt = app
+        .get(&format!("/api/v1/bills/{bill_id}/receipt"), &app.cashier())
+        .await;
+    assert_eq!(receipt.status, 409, "{}", receipt.text);
+    let current = app
+        .get(&format!("/api/v1/trolleys/{n}/bill"), &app.cashier())
+        .await;
+    assert_eq!(
+        (current.body["id"].clone(), current.body["state"].clone()),
+        (Value::Null, json!("open"))
+    );
+    ws.until("the abandoned bill's event", WAIT, |m| {
+        m["type"] == "bill" && m["trolley"] == n && m["state"] == "abandoned"
+    })
+    .await;
+    let (_d, snap) = dashboard(&app).await;
+    assert!(abandoned_of(&snap, n).is_none(), "{}", snap["alerts"]);
+    // Back to the bay, as after a collect; a repeat changes nothing.
+    until_phase(&app, n, &["parked"], WAIT).await;
+    let r = return_trolley(&app, n, &app.admin()).await;
+    assert_eq!(
+        r.body,
+        json!({"trolley": n, "phase": "parked", "abandoned_bill": null, "already_returned": true})
+    );
+    // No clock for a trolley without an open bill: no alert after twice the limit.
+    let (mut quiet_ws, _) = dashboard(&app).await;
+    let end = Instant::now() + Duration::from_millis(2 * ABANDONED_MS);
+    while Instant::now() < end {
+        let left = end.saturating_duration_since(Instant::now());
+        if let Ok(m) = tokio::time::timeout(left, quiet_ws.next()).await {
+            assert!(
+                !(m["type"] == "alert" && m["trolley"] == n),
+                "an alert for a returned trolley: {m}"
+            );
+        }
+    }
+    drop((ws, quiet_ws));
+    let db = app.stop().await;
+
+    // A restart: still parked, the bill still abandoned and not anyone's current bill.
+    let app = TestApp::start_on(db, ABANDONED_SETTINGS).await;
+    assert_eq!(trolley(&app, n).await["phase"], "parked");
+    let closed = app
+        .get(&format!("/api/v1/bills/{bill_id}"), &app.cashier())
+        .await;
+    assert_eq!(closed.body["state"], "abandoned");
+    let current = app
+        .get(&format!("/api/v1/trolleys/{n}/bill"), &app.cashier())
+        .await;
+    assert_eq!(current.body["id"], Value::Null, "{}", current.text);
+    let r = return_trolley(&app, n, &app.cashier()).await;
+    assert_eq!(r.body["already_returned"], true, "{}", r.text);
 }

@@ -102,6 +102,9 @@ pub enum Cmd {
     /// The customer cancelled the checkout: out of the queue, back to shopping where checkout
     /// was pressed; answers how many records were sent to the persister by then.
     CancelCheckout(u32, Reply<u64>),
+    /// A cashier returns a trolley left in the store: its trip ends (`released`) and it drives
+    /// back to the bay; answers how many records were sent to the persister by then.
+    SendBack(u32, Reply<u64>),
     /// Drive a free or shopping trolley somewhere (demo, or sending it to the bay).
     DriveTo(u32, Point2<Real>, Reply<()>),
     /// Open a till (and move the back of long queues over).
@@ -270,6 +273,9 @@ impl Controller {
             }
             Cmd::CancelCheckout(n, r) => {
                 let _ = r.send(self.cancel_checkout(n).map(|()| self.sent));
+            }
+            Cmd::SendBack(n, r) => {
+                let _ = r.send(self.send_back(n).map(|()| self.sent));
             }
             Cmd::DriveTo(n, p, r) => {
                 let _ = r.send(self.drive_to(n, p));
@@ -579,6 +585,29 @@ impl Controller {
         self.apply(n, TripEvent::CheckoutCancelled)?;
         let back = self.units.get(&n).and_then(|u| u.checkout_at);
         self.set_target(n, back.map_or(Target::None, Target::Free));
+        Ok(())
+    }
+
+    /// A trolley left in the store goes back to the bay (see `Fleet::send_back`): a shopping
+    /// (or free) trolley's trip ends `abandoned` → `released`, then it is sent home like a
+    /// collected one; one already released waits for a spot as before; one returning or
+    /// parked is left as it is. Any trip under way is refused.
+    fn send_back(&mut self, n: u32) -> Result<(), FleetError> {
+        let phase = self.unit(n)?.trip.map(|t| t.phase);
+        match phase {
+            None | Some(TripPhase::Shopping) => self.apply(n, TripEvent::Abandoned)?,
+            Some(TripPhase::Released) => {}
+            Some(TripPhase::Returning | TripPhase::Parked) => return Ok(()),
+            p => return Err(phase_err(p, "be returned to the bay")),
+        }
+        if let Some(u) = self.units.get_mut(&n) {
+            u.lines = 0;
+            u.checkout_at = None;
+        }
+        // A free trolley may hold the spot it stood on: it gives it up and takes one anew.
+        self.bay.release(n);
+        self.set_target(n, Target::None);
+        self.send_home(n);
         Ok(())
     }
 

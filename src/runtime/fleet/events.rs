@@ -116,6 +116,10 @@ pub enum AlertKind {
     /// The trolley has waited at the pickup bay longer than `TILLWAY_PICKUP_LONG_MS` without
     /// being collected (raised by `runtime::alerts`; ends when it is collected).
     PickupLong,
+    /// The trolley's open bill has had no scan for `TILLWAY_ABANDONED_MS`: its customer may
+    /// have left it (raised by `runtime::alerts`; ends with the bill's next change, a return
+    /// among them).
+    Abandoned,
 }
 
 /// An event of one trolley, sent to it alone (its feed). JSON tagged by `type`.

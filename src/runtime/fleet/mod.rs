@@ -454,6 +454,18 @@ impl Fleet {
         self.durable(sent).await
     }
 
+    /// A cashier returns trolley `n`, left in the store (its bill closed as abandoned): a
+    /// shopping or free trolley's trip ends (`released`) and it drives back to a free spot of the
+    /// trolley bay (`returning`, `parked`), as after a collect. A trolley returning or parked
+    /// already is left alone; one whose trip is under way (checked out, at its till, paid) is
+    /// refused ([`FleetError::Trip`]). The service's `Shop::return_trolley` calls it.
+    ///
+    /// Answers once the change is durable, like [`Fleet::taken`].
+    pub async fn send_back(&self, n: u32) -> Result<(), FleetError> {
+        let sent = self.ask(|r| Cmd::SendBack(n, r)).await?;
+        self.durable(sent).await
+    }
+
     /// Waits until the persister has handled `sent` records.
     async fn durable(&self, sent: u64) -> Result<(), FleetError> {
         let mut handled = self.inner.handled.clone();
