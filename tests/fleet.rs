@@ -1112,3 +1112,51 @@ async fn issue_13_a_cancelled_checkout_leaves_its_queue_and_the_trolleys_behind_
     assert_eq!((a.till, a.queue_position), (1, 3));
     run.stop().await;
 }
+
+/// Issue 13: a trolley left in the store is sent back: its shopping trip ends and it parks on a
+/// spot of the bay, kept over a restart; a repeat changes nothing, a checked-out one is refused.
+#[tokio::test(start_paused = true)]
+async fn issue_13_a_returned_trolley_ends_its_trip_and_parks_in_the_bay() {
+    let run = start(cfg()).await;
+    let fleet = &run.fleet;
+    let [a, b] = <[[Real; 2]; 2]>::try_from(aisle_starts(fleet, 2)).unwrap();
+    fleet.add_trolley(1, Some(a)).await.unwrap();
+    fleet.add_trolley(2, Some(b)).await.unwrap();
+    fleet.start_shopping(1).await.unwrap();
+    fleet.start_shopping(2).await.unwrap();
+    fleet.checkout(2, 3).await.unwrap();
+    assert!(matches!(fleet.send_back(2).await, Err(FleetError::Trip(_))));
+    assert_eq!(
+        fleet.trolley(2).await.unwrap().phase.phase,
+        Some(TripPhase::ToQueue)
+    );
+    fleet.send_back(1).await.unwrap();
+    // Durable at once: the record says returning, to a spot.
+    let (records, _) = run.store.load();
+    let trip = records
+        .iter()
+        .find(|r| r.trolley == 1)
+        .unwrap()
+        .trip
+        .unwrap();
+    assert_eq!(trip.phase, TripPhase::Returning);
+    let spot = trip.spot.unwrap() as usize;
+    until(fleet, 6_000, |s| phase_of(s, 1) == Some(TripPhase::Parked)).await;
+    let p = fleet.trolley(1).await.unwrap().pose;
+    let off = (fleet.map().bay[spot] - nalgebra::Point2::new(p.x, p.y)).norm();
+    assert!(
+        off <= fleet.config().spot_tolerance_m,
+        "{off} m from its spot"
+    );
+    fleet.send_back(1).await.unwrap();
+    assert_eq!(
+        fleet.trolley(1).await.unwrap().phase.phase,
+        Some(TripPhase::Parked)
+    );
+    let (records, queues) = run.store.load();
+    run.stop().await;
+    let run = restart(records, queues).await;
+    let snap = run.fleet.snapshot().await.unwrap();
+    assert_eq!(phase_of(&snap, 1), Some(TripPhase::Parked));
+    run.stop().await;
+}

@@ -175,11 +175,35 @@ async fn checkout_cancel_roles_repeats_and_refusals(app: TestApp) {
         "a refused cancel opens nothing: {}",
         bill.text
     );
-    // Trolley 2 checks out again from where it is and queues.
+    // Trolley 2 checks out again from where it is and queues; its own `cancel` button (the
+    // trolley socket) cancels that as the route does, and a press too late is an `error`.
     let r = check_out(&app, 2).await;
     assert_eq!(r.status, 200, "{}", r.text);
     assert_eq!(r.body["state"], "submitted");
     until_phase(&app, 2, &["to_queue", "queued"], WAIT).await;
+    let mut ws = crate::socket::Ws::connect(&app, "/api/v1/trolleys/2/ws", Some(&app.trolley(2)))
+        .await
+        .expect("the trolley socket");
+    ws.send(json!({"type": "button", "button": "cancel"})).await;
+    ws.until("phase shopping", WAIT, |m| {
+        m["type"] == "phase" && m["phase"] == "shopping"
+    })
+    .await;
+    let bill = app.get("/api/v1/trolleys/2/bill", &app.cashier()).await;
+    assert_eq!(bill.body["state"], "open", "{}", bill.text);
+    let mut one = crate::socket::Ws::connect(&app, "/api/v1/trolleys/1/ws", Some(&app.trolley(1)))
+        .await
+        .expect("the trolley socket");
+    one.send(json!({"type": "button", "button": "cancel"}))
+        .await;
+    let e = one.until("an error", WAIT, |m| m["type"] == "error").await;
+    assert!(
+        e["detail"]
+            .as_str()
+            .unwrap()
+            .contains("trolley 1 is at_till"),
+        "{e}"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
