@@ -200,6 +200,7 @@ pub enum Button {
 /// ```
 /// use tillway::device::protocol::{Button, button_text};
 /// assert_eq!(button_text(Button::Collected), r#"{"type":"button","button":"collected"}"#);
+/// assert_eq!(button_text(Button::Cancel), r#"{"type":"button","button":"cancel"}"#);
 /// ```
 pub fn button_text(button: Button) -> String {
     #[derive(Serialize)]

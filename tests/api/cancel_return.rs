@@ -397,3 +397,105 @@ async fn an_abandoned_trolley_is_returned_to_the_bay(app: TestApp) {
     let r = return_trolley(&app, n, &app.cashier()).await;
     assert_eq!(r.body["already_returned"], true, "{}", r.text);
 }
+
+// ---------------------------------------------------------------------------------------------
+
+/// Appends `event` to trolley `n`'s current bill and sets its state, as a bill writer that
+/// committed it just before the server died would have left the database.
+async fn append_bill_event(url: &str, n: i64, kind: &str, event: &str, state: &str) {
+    use sqlx::Connection;
+    sqlx::any::install_default_drivers();
+    let mut c = sqlx::AnyConnection::connect(url).await.unwrap();
+    let (id, seq): (i64, i64) = sqlx::query_as(
+        "select b.id, (select count(*) from bill_event e where e.bill_id = b.id) from bill b \
+         where b.trolley = $1 and b.state not in ('paid', 'abandoned') order by b.id desc limit 1",
+    )
+    .bind(n)
+    .fetch_one(&mut c)
+    .await
+    .unwrap();
+    sqlx::query(
+        "insert into bill_event (bill_id, seq, kind, scan_id, payment_id, event, created_ms) \
+         values ($1, $2, $3, null, null, $4, $5)",
+    )
+    .bind(id)
+    .bind(seq)
+    .bind(kind.to_owned())
+    .bind(event.to_owned())
+    .bind(1_i64)
+    .execute(&mut c)
+    .await
+    .unwrap();
+    sqlx::query("update bill set state = $2 where id = $1")
+        .bind(id)
+        .bind(state.to_owned())
+        .execute(&mut c)
+        .await
+        .unwrap();
+    let _ = c.close().await;
+}
+
+/// Issue 13: a cancel or a return cut off by a crash after its bill was written, before its
+/// trip was: the restart finishes it (the queued trolley with an open bill leaves its queue,
+/// the trolley with an abandoned bill goes back to the bay).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_13_a_restart_finishes_a_cut_off_cancel_and_return_sqlite() {
+    let app = TestApp::spawn_with(Engine::Sqlite, FAST).await;
+    a_restart_finishes_a_cut_off_cancel_and_return(app.expect("sqlite always runs")).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn issue_13_a_restart_finishes_a_cut_off_cancel_and_return_postgres() {
+    if let Some(app) = TestApp::spawn_with(Engine::Postgres, FAST).await {
+        a_restart_finishes_a_cut_off_cancel_and_return(app).await;
+    }
+}
+
+async fn a_restart_finishes_a_cut_off_cancel_and_return(app: TestApp) {
+    for t in [2, 3] {
+        let r = app
+            .call(
+                "POST",
+                &format!("/api/v1/tills/{t}/close"),
+                Some(&app.cashier()),
+                None,
+            )
+            .await;
+        assert_eq!(r.status, 200, "{}", r.text);
+    }
+    for n in [1, 2] {
+        fill(&app, n).await;
+        assert_eq!(check_out(&app, n).await.status, 200);
+    }
+    fill(&app, 5).await;
+    until_phase(&app, 2, &["queued"], WAIT).await;
+    let db = app.stop().await;
+    append_bill_event(
+        &db.url,
+        2,
+        "cancel_checkout",
+        r#"{"type":"cancel_checkout"}"#,
+        "open",
+    )
+    .await;
+    append_bill_event(&db.url, 5, "abandon", r#"{"type":"abandon"}"#, "abandoned").await;
+
+    let app = TestApp::start_on(db, FAST).await;
+    let t = trolley(&app, 2).await;
+    assert_eq!(t["phase"], "shopping", "{t}");
+    let till = app.get("/api/v1/tills/1", &app.cashier()).await;
+    assert!(
+        !till.body["queue"].as_array().unwrap().contains(&json!(2)),
+        "{}",
+        till.text
+    );
+    let bill = app.get("/api/v1/trolleys/2/bill", &app.scanner(2)).await;
+    assert_eq!(bill.body["state"], "open", "{}", bill.text);
+    let t = until_phase(&app, 5, &["returning", "parked"], WAIT).await;
+    assert!(t["phase"].is_string(), "{t}");
+    let bill = app.get("/api/v1/trolleys/5/bill", &app.scanner(5)).await;
+    assert_eq!(bill.body["id"], Value::Null, "{}", bill.text);
+    // And the cut-off cancel, pressed again, is the repeat it now is.
+    let r = cancel(&app, 2, &app.scanner(2)).await;
+    assert_eq!(r.body["already_cancelled"], true, "{}", r.text);
+}
