@@ -569,7 +569,7 @@ paths:
         in phase `shopping`. Cancelling again (a retry, a second press) finds the trolley
         `shopping` and answers 200 with `already_cancelled: true`, changing nothing. A free
         trolley whose checkout was refused (no open till) and whose bill stayed `submitted` just
-        has its bill opened (`phase` null). From `to_till` on (let into its till, at it, paid,
+        has its bill opened, wherever it stands. From `to_till` on (let into its till, at it, paid,
         on its way to pickup) it is 409, the `detail` naming the phase; so is a free trolley
         with nothing checked out. The bill is reopened durably before the trolley leaves its
         queue; a restart finishes a cancel that was cut off in between.
@@ -2480,10 +2480,12 @@ components:
         trolley: { type: integer, minimum: 1 }
         phase:
           description: |
-            Where the trolley is now: `shopping` (driving back to where checkout was pressed),
-            or null for a free trolley whose refused checkout had left its bill submitted.
+            Where the trolley is now: `shopping` (driving back to where checkout was pressed);
+            for a trolley whose refused checkout (no open till) had left its bill submitted,
+            where it was: `shopping`, free (null) or at the end of its last trip (`released`,
+            `returning`, `parked`).
           oneOf:
-            - enum: [shopping]
+            - enum: [shopping, released, returning, parked]
             - type: "null"
         already_cancelled:
           type: boolean

@@ -31,7 +31,8 @@
 //! cancelled again by the reconciliation in `runtime::live`. Should the trolley be let into its
 //! till between the two steps, the bill is frozen again (`submit`) and the answer is 409. A
 //! repeat finds it `shopping` and answers `already_cancelled: true`; from `to_till` on it is 409.
-//! A free trolley whose bill stayed submitted (a refused checkout) just gets its bill opened.
+//! A free (or shopping) trolley whose bill stayed submitted (a refused checkout: no open till)
+//! just gets its bill opened.
 //!
 //! # Returning an abandoned trolley
 //! `POST /api/v1/trolleys/{n}/return` (cashier, admin; [`Shop::return_trolley`]): a trolley
@@ -414,20 +415,21 @@ impl Shop {
         let before = fleet.trolley(number).await?.phase.phase;
         match before {
             Some(TripPhase::ToQueue | TripPhase::Queued) => {}
-            Some(TripPhase::Shopping) => {
-                return Ok(answer(before, true, self.bills.get(n).await?));
-            }
-            p if p.is_none_or(TripPhase::is_over) => {
-                // A refused checkout (no open till) left the bill submitted: open it again.
+            p if p.is_none_or(|p| p == TripPhase::Shopping || p.is_over()) => {
                 let bill = self.bills.get(n).await?;
-                if bill.view.state != BillState::Submitted {
-                    return Err(ShopError::NothingToCancel {
-                        trolley: number,
-                        phase: phase_name(p),
-                    });
+                if bill.view.state == BillState::Submitted {
+                    // A refused checkout (no open till) left the bill submitted: open it again.
+                    let (_, bill) = self.bills.event(n, BillEvent::CancelCheckout).await?;
+                    return Ok(answer(p, false, bill));
                 }
-                let (_, bill) = self.bills.event(n, BillEvent::CancelCheckout).await?;
-                return Ok(answer(p, false, bill));
+                if p == Some(TripPhase::Shopping) {
+                    // A repeat: shopping with its bill open already.
+                    return Ok(answer(p, true, bill));
+                }
+                return Err(ShopError::NothingToCancel {
+                    trolley: number,
+                    phase: phase_name(p),
+                });
             }
             p => {
                 return Err(ShopError::NotCancellable {

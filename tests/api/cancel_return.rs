@@ -76,8 +76,8 @@ async fn checkout_cancel_roles_repeats_and_refusals(app: TestApp) {
     assert_eq!(r.status, 409, "{}", r.text);
     assert_eq!(r.content_type, "application/problem+json");
     assert!(detail(&r).contains("nothing to cancel"), "{}", r.text);
-    // One till: trolley 1 goes to it, 2 and 3 queue behind.
-    for t in [2, 3] {
+    // Every till closed: a checkout is refused and its bill stays submitted; cancelling opens it.
+    for t in [1, 2, 3] {
         let r = app
             .call(
                 "POST",
@@ -88,6 +88,24 @@ async fn checkout_cancel_roles_repeats_and_refusals(app: TestApp) {
             .await;
         assert_eq!(r.status, 200, "{}", r.text);
     }
+    fill(&app, 6).await;
+    assert_eq!(check_out(&app, 6).await.status, 409);
+    let r = cancel(&app, 6, &app.scanner(6)).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    assert_eq!(
+        (
+            r.body["already_cancelled"].clone(),
+            r.body["bill"]["state"].clone()
+        ),
+        (json!(false), json!("open")),
+        "{}",
+        r.text
+    );
+    // One till: trolley 1 goes to it, 2 and 3 queue behind.
+    let r = app
+        .call("POST", "/api/v1/tills/1/open", Some(&app.cashier()), None)
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
     for n in [1, 2, 3] {
         fill(&app, n).await;
         let r = check_out(&app, n).await;
