@@ -26,6 +26,7 @@ const state = {
   bills: new Map(), // trolley → {state,total_minor,item_count}
   atTillSince: new Map(), // trolley → ms when first seen with its bill at the till (for text)
   atPickupSince: new Map(), // trolley → ms when seen arriving at the pickup bay (for text)
+  billChangedAt: new Map(), // trolley → ms of its bill's last change seen (for `abandoned`'s text)
   audits: new Map(),
   auditLoading: new Set(),
   alerts: new Map(), // `${kind}:${trolley}` → { kind, trolley, since }: the server decides them
@@ -321,6 +322,7 @@ function onEvent(msg) {
       else if (msg.kind === 'on_plan') removeAlert('off_plan', msg.trolley);
       else if (msg.kind === 'bill_long') addAlert('bill_long', msg.trolley, state.atTillSince.get(msg.trolley));
       else if (msg.kind === 'pickup_long') addAlert('pickup_long', msg.trolley, state.atPickupSince.get(msg.trolley));
+      else if (msg.kind === 'abandoned') addAlert('abandoned', msg.trolley, state.billChangedAt.get(msg.trolley));
       else addAlert(msg.kind, msg.trolley);
       break;
     case 'call':
@@ -333,6 +335,7 @@ function onEvent(msg) {
     case 'bill':
       // Any committed change of its bill (a scan, a checkout, a return) ends `abandoned`.
       removeAlert('abandoned', msg.trolley);
+      state.billChangedAt.set(msg.trolley, Date.now());
       setBill(msg);
       state.audits.delete(msg.trolley);
       if (inLine(msg.trolley)) ensureAudit(msg.trolley);
