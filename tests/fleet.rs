@@ -1125,12 +1125,15 @@ async fn issue_13_a_returned_trolley_ends_its_trip_and_parks_in_the_bay() {
     fleet.start_shopping(1).await.unwrap();
     fleet.start_shopping(2).await.unwrap();
     fleet.checkout(2, 3).await.unwrap();
-    assert!(matches!(fleet.send_back(2).await, Err(FleetError::Trip(_))));
+    assert!(matches!(
+        fleet.send_back(2, false).await,
+        Err(FleetError::Trip(_))
+    ));
     assert_eq!(
         fleet.trolley(2).await.unwrap().phase.phase,
         Some(TripPhase::ToQueue)
     );
-    fleet.send_back(1).await.unwrap();
+    fleet.send_back(1, false).await.unwrap();
     // Durable at once: the record says returning, to a spot.
     let (records, _) = run.store.load();
     let trip = records
@@ -1148,10 +1151,24 @@ async fn issue_13_a_returned_trolley_ends_its_trip_and_parks_in_the_bay() {
         off <= fleet.config().spot_tolerance_m,
         "{off} m from its spot"
     );
-    fleet.send_back(1).await.unwrap();
+    fleet.send_back(1, false).await.unwrap();
     assert_eq!(
         fleet.trolley(1).await.unwrap().phase.phase,
         Some(TripPhase::Parked)
+    );
+    // Used since it parked (a bill closed for it): released and sent home afresh.
+    let mut feed = fleet.feed(1).unwrap();
+    fleet.send_back(1, true).await.unwrap();
+    until(fleet, 6_000, |s| phase_of(s, 1) == Some(TripPhase::Parked)).await;
+    let mut phases = Vec::new();
+    drain(&mut feed, &mut phases);
+    assert_eq!(
+        phases,
+        [
+            Some(TripPhase::Released),
+            Some(TripPhase::Returning),
+            Some(TripPhase::Parked)
+        ]
     );
     let (records, queues) = run.store.load();
     run.stop().await;

@@ -332,7 +332,7 @@ async fn reconcile(fleet: &Fleet, db: &Db, bills: &Bills) -> anyhow::Result<()> 
             // A return whose bill was closed but whose trip was not (a crash in between).
             // (A trolley used with a scanner alone has no trip while its customer shops.)
             "abandoned" if v.phase.phase.is_none_or(|p| p == TripPhase::Shopping) => {
-                match fleet.send_back(n).await {
+                match fleet.send_back(n, true).await {
                     Ok(()) => tracing::info!(
                         trolley.id = n,
                         bill.id = bill,

@@ -488,7 +488,7 @@ impl Shop {
             }
         };
         let already_returned = abandoned_bill.is_none() && before.is_some_and(TripPhase::is_over);
-        match fleet.send_back(number).await {
+        match fleet.send_back(number, abandoned_bill.is_some()).await {
             Ok(()) => {}
             // Checked out meanwhile (its bill, closed, cannot be): refuse as if it had been.
             Err(FleetError::Trip(_)) => {

@@ -104,7 +104,9 @@ pub enum Cmd {
     CancelCheckout(u32, Reply<u64>),
     /// A cashier returns a trolley left in the store: its trip ends (`released`) and it drives
     /// back to the bay; answers how many records were sent to the persister by then.
-    SendBack(u32, Reply<u64>),
+    /// `true`: its bill was just closed, so it was used since its trip ended and may stand
+    /// anywhere (a returning or parked trip is sent home again).
+    SendBack(u32, bool, Reply<u64>),
     /// Drive a free or shopping trolley somewhere (demo, or sending it to the bay).
     DriveTo(u32, Point2<Real>, Reply<()>),
     /// Open a till (and move the back of long queues over).
@@ -274,8 +276,8 @@ impl Controller {
             Cmd::CancelCheckout(n, r) => {
                 let _ = r.send(self.cancel_checkout(n).map(|()| self.sent));
             }
-            Cmd::SendBack(n, r) => {
-                let _ = r.send(self.send_back(n).map(|()| self.sent));
+            Cmd::SendBack(n, used, r) => {
+                let _ = r.send(self.send_back(n, used).map(|()| self.sent));
             }
             Cmd::DriveTo(n, p, r) => {
                 let _ = r.send(self.drive_to(n, p));
@@ -591,12 +593,23 @@ impl Controller {
     /// A trolley left in the store goes back to the bay (see `Fleet::send_back`): a shopping
     /// (or free) trolley's trip ends `abandoned` → `released`, then it is sent home like a
     /// collected one; one already released waits for a spot as before; one returning or
-    /// parked is left as it is. Any trip under way is refused.
-    fn send_back(&mut self, n: u32) -> Result<(), FleetError> {
+    /// parked is left as it is, unless it was `used` since (a customer scanned into it where it
+    /// stood and pushed it away): then it is released and sent home afresh. Any trip under way
+    /// is refused.
+    fn send_back(&mut self, n: u32, used: bool) -> Result<(), FleetError> {
         let phase = self.unit(n)?.trip.map(|t| t.phase);
         match phase {
             None | Some(TripPhase::Shopping) => self.apply(n, TripEvent::Abandoned)?,
             Some(TripPhase::Released) => {}
+            Some(TripPhase::Returning | TripPhase::Parked) if used => {
+                if let Some(u) = self.units.get_mut(&n) {
+                    u.trip = Some(Trip {
+                        phase: TripPhase::Released,
+                        ..Trip::new(n)
+                    });
+                }
+                self.publish_one(n);
+            }
             Some(TripPhase::Returning | TripPhase::Parked) => return Ok(()),
             p => return Err(phase_err(p, "be returned to the bay")),
         }

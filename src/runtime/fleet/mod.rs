@@ -457,12 +457,14 @@ impl Fleet {
     /// A cashier returns trolley `n`, left in the store (its bill closed as abandoned): a
     /// shopping or free trolley's trip ends (`released`) and it drives back to a free spot of the
     /// trolley bay (`returning`, `parked`), as after a collect. A trolley returning or parked
-    /// already is left alone; one whose trip is under way (checked out, at its till, paid) is
-    /// refused ([`FleetError::Trip`]). The service's `Shop::return_trolley` calls it.
+    /// already is left alone unless `used` (its bill was just closed: a customer took it from
+    /// the bay with a scanner alone, so it may stand anywhere), then it is sent home afresh; one
+    /// whose trip is under way (checked out, at its till, paid) is refused
+    /// ([`FleetError::Trip`]). The service's `Shop::return_trolley` calls it.
     ///
     /// Answers once the change is durable, like [`Fleet::taken`].
-    pub async fn send_back(&self, n: u32) -> Result<(), FleetError> {
-        let sent = self.ask(|r| Cmd::SendBack(n, r)).await?;
+    pub async fn send_back(&self, n: u32, used: bool) -> Result<(), FleetError> {
+        let sent = self.ask(|r| Cmd::SendBack(n, used, r)).await?;
         self.durable(sent).await
     }
 
