@@ -554,6 +554,77 @@ paths:
         "429": { $ref: "#/components/responses/TooManyRequests" }
         "503": { $ref: "#/components/responses/Unavailable" }
 
+  /api/v1/trolleys/{n}/checkout/cancel:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [bills]
+      summary: The customer cancels the checkout; the bill opens again, the trolley drives back.
+      description: |
+        Issue 13. The trolley's `cancel` button (the trolley socket's `button` message does
+        exactly this), its scanner, a cashier or an admin. Only while the trip is `to_queue` or
+        `queued`: the bill goes from `submitted` back to `open` (a `cancel_checkout` entry in its
+        log; scans and voids are accepted again), the trolley leaves its till queue (the
+        trolleys behind it move up, slot by slot) and drives back to where checkout was pressed,
+        in phase `shopping`. Cancelling again (a retry, a second press) finds the trolley
+        `shopping` and answers 200 with `already_cancelled: true`, changing nothing. A free
+        trolley whose checkout was refused (no open till) and whose bill stayed `submitted` just
+        has its bill opened, wherever it stands. From `to_till` on (let into its till, at it, paid,
+        on its way to pickup) it is 409, the `detail` naming the phase; so is a free trolley
+        with nothing checked out. The bill is reopened durably before the trolley leaves its
+        queue; a restart finishes a cancel that was cut off in between.
+      operationId: cancelCheckout
+      x-roles: [admin, cashier, scanner, trolley]
+      x-trolley-bound: true
+      responses:
+        "200":
+          description: Cancelled (or already cancelled); the open bill and where the trolley is.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/CheckoutCancelled" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
+  /api/v1/trolleys/{n}/return:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [bills]
+      summary: Return a trolley left in the store; its open bill is closed as abandoned.
+      description: |
+        Issue 13, cashier or admin (typically after an `abandoned` alert). For a trolley that is
+        shopping (or free, or its trip over): its open bill, if it has one, is closed as
+        `abandoned` (an `abandon` entry in its log; kept, never paid, no receipt, never a sale;
+        the trolley's next scan opens a new bill), then its trip ends (`released`) and it
+        drives itself back to a free spot of the trolley bay (`returning`, then `parked`), as
+        after a collect. Returning it again (a retry) finds no open bill and the trip over
+        (`released`, `returning`, `parked`): 200 with `already_returned: true`, nothing changed
+        (a free trolley without a trip is simply sent to the bay). A trolley
+        mid-checkout or paid (`to_queue` … `ready_for_pickup`, or its bill `submitted`) is 409,
+        the `detail` naming its phase: cancel the checkout (or take payment) first. The bill is
+        closed durably before the trolley leaves, and the answer waits until its trip is saved;
+        a restart finishes a return that was cut off in between.
+      operationId: returnTrolley
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: Returned (or already returned); where the trolley is now.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Returned" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+
   /api/v1/trolleys/{n}/collect:
     parameters:
       - $ref: "#/components/parameters/Trolley"
@@ -852,7 +923,9 @@ paths:
         as `phase` events; a refusal as an `error`), `help` raises a `help` alert on every
         dashboard, `collected` (the customer took the trolley at the pickup bay) does what
         `POST /api/v1/trolleys/{n}/collect` does (`phase` events `released`, `returning`,
-        `parked`; a refusal as an `error`). A message the server cannot use is answered
+        `parked`; a refusal as an `error`), `cancel` (the customer changed their mind before
+        the till) does what `POST /api/v1/trolleys/{n}/checkout/cancel` does (a `phase` event
+        `shopping`; a refusal as an `error`). A message the server cannot use is answered
         `{"type":"error","detail"}`.
 
         Protocol 2 (clock, stamped poses, timed plans). After the first `phase` and `waypoint`,
@@ -1999,7 +2072,10 @@ components:
       pattern: "^[!-~]+$"
       description: Made by the scanner, unique per bill (a UUID is fine).
     BillState:
-      enum: [open, submitted, at_till, paid]
+      description: |
+        `abandoned`: closed unpaid when the trolley, left in the store, was returned to the bay
+        (`POST /api/v1/trolleys/{n}/return`); final like `paid`, kept in the log, never a sale.
+      enum: [open, submitted, at_till, paid, abandoned]
     Line:
       type: object
       additionalProperties: false
@@ -2423,7 +2499,7 @@ components:
       required: [type, button]
       properties:
         type: { const: button }
-        button: { enum: [checkout, help, collected] }
+        button: { enum: [checkout, help, collected, cancel] }
     WsSnapshot:
       type: object
       additionalProperties: false
@@ -2455,7 +2531,7 @@ components:
               trolley: { type: integer, minimum: 0 }
               kind: { $ref: "#/components/schemas/AlertKind" }
               since_ms:
-                description: For `bill_long` when the trolley reached its till, for `pickup_long` when it reached the pickup bay, else when the alert was raised [ms since the Unix epoch].
+                description: For `bill_long` when the trolley reached its till, for `pickup_long` when it reached the pickup bay, for `abandoned` the open bill's latest change, else when the alert was raised [ms since the Unix epoch].
                 type: integer
                 minimum: 0
     WsFleetWaypoint:
@@ -2525,12 +2601,16 @@ components:
         (the customer pressed help),
         `bill_long` (the trolley has stood at its till longer than `TILLWAY_BILL_LONG_MS`,
         default 5 min), `pickup_long` (the trolley has waited at the pickup bay, uncollected,
-        longer than `TILLWAY_PICKUP_LONG_MS`, default 10 min; raised once per stay). An alert
+        longer than `TILLWAY_PICKUP_LONG_MS`, default 10 min; raised once per stay), `abandoned`
+        (the trolley's open bill has had no scan for `TILLWAY_ABANDONED_MS`, default 30 min; its
+        `since_ms` is the bill's latest change; raised once per quiet spell; a cashier may
+        `POST /api/v1/trolleys/{n}/return` it). An alert
         holds until: `pose_recovered` for `stale_pose`; the trolley leaving `at_till` for
         `bill_long`; the trolley leaving `ready_for_pickup` (collected) for `pickup_long`;
-        `unstuck` or the trolley's next phase for `stuck`; `on_plan` for `off_plan`; the
+        `unstuck` or the trolley's next phase for `stuck`; the trolley's next `bill` event (a
+        scan, a checkout, its return) for `abandoned`; `on_plan` for `off_plan`; the
         trolley's next phase for `unreachable` and `help`.
-      enum: [stale_pose, pose_recovered, unreachable, stuck, unstuck, off_plan, on_plan, help, bill_long, pickup_long]
+      enum: [stale_pose, pose_recovered, unreachable, stuck, unstuck, off_plan, on_plan, help, bill_long, pickup_long, abandoned]
     Person:
       description: A person on the floor, as the planners avoid them and the map draws them.
       type: object
@@ -2642,7 +2722,7 @@ components:
             required: [seq, type]
             properties:
               seq: { type: integer, minimum: 0 }
-              type: { type: string, enum: [scan, void, submit, reopen, cashier_void, at_till, paid] }
+              type: { type: string, enum: [scan, void, submit, cancel_checkout, reopen, cashier_void, at_till, paid, abandon] }
               scan_id: { $ref: "#/components/schemas/ScanId" }
               code: { type: string, description: "The code as read, GTIN-14." }
               name: { type: string }
@@ -2658,6 +2738,44 @@ components:
         Where a trip is (see `WsTripPhase`): `released`, `returning` (to the trolley bay) and
         `parked` are the ends of a trip, free for the next customer.
       enum: [shopping, to_queue, queued, to_till, at_till, paid, to_pickup, ready_for_pickup, released, returning, parked]
+    CheckoutCancelled:
+      description: What `POST /api/v1/trolleys/{n}/checkout/cancel` answers.
+      type: object
+      additionalProperties: false
+      required: [trolley, phase, already_cancelled, bill]
+      properties:
+        trolley: { type: integer, minimum: 1 }
+        phase:
+          description: |
+            Where the trolley is now: `shopping` (driving back to where checkout was pressed);
+            for a trolley whose refused checkout (no open till) had left its bill submitted,
+            where it was: `shopping`, free (null) or at the end of its last trip (`released`,
+            `returning`, `parked`).
+          oneOf:
+            - enum: [shopping, released, returning, parked]
+            - type: "null"
+        already_cancelled:
+          type: boolean
+          description: The trolley was already shopping before this call (a repeat); nothing changed.
+        bill: { $ref: "#/components/schemas/Bill" }
+    Returned:
+      description: What `POST /api/v1/trolleys/{n}/return` answers.
+      type: object
+      additionalProperties: false
+      required: [trolley, phase, abandoned_bill, already_returned]
+      properties:
+        trolley: { type: integer, minimum: 1 }
+        phase:
+          description: |
+            Where the trolley is now: `returning` (to its bay spot), `released` (every spot is
+            held: it waits for one) or `parked`.
+          enum: [released, returning, parked]
+        abandoned_bill:
+          type: [integer, "null"]
+          description: The bill this call closed as abandoned; null when it had none open.
+        already_returned:
+          type: boolean
+          description: The trolley was returned before this call (a repeat); nothing changed.
     Collected:
       description: What `POST /api/v1/trolleys/{n}/collect` answers.
       type: object

@@ -191,6 +191,8 @@ pub enum Button {
     Help,
     /// The customer took the trolley at the pickup bay: it may drive back to the bay.
     Collected,
+    /// The customer changed their mind before the till: open the bill again, drive back.
+    Cancel,
 }
 
 /// The `button` message of a press (JSON text).
@@ -198,6 +200,7 @@ pub enum Button {
 /// ```
 /// use tillway::device::protocol::{Button, button_text};
 /// assert_eq!(button_text(Button::Collected), r#"{"type":"button","button":"collected"}"#);
+/// assert_eq!(button_text(Button::Cancel), r#"{"type":"button","button":"cancel"}"#);
 /// ```
 pub fn button_text(button: Button) -> String {
     #[derive(Serialize)]

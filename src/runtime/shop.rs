@@ -22,6 +22,28 @@
 //! idempotency key as for scans (a press carries none, and "the trip is over" is the state a
 //! retry must find anyway).
 //!
+//! # Cancelling a checkout
+//! `POST /api/v1/trolleys/{n}/checkout/cancel` and the trolley's `cancel` button
+//! ([`Shop::cancel_checkout`]): while the trolley drives to its queue or waits in it, the bill
+//! opens again (`cancel_checkout` in its log, durable first) and then the fleet takes the trolley
+//! out of its queue and drives it back to where checkout was pressed (`shopping`). The bill goes
+//! first because it is what a restart trusts: a trolley found queued with an open bill is
+//! cancelled again by the reconciliation in `runtime::live`. Should the trolley be let into its
+//! till between the two steps, the bill is frozen again (`submit`) and the answer is 409. A
+//! repeat finds it `shopping` and answers `already_cancelled: true`; from `to_till` on it is 409.
+//! A free (or shopping) trolley whose bill stayed submitted (a refused checkout: no open till)
+//! just gets its bill opened.
+//!
+//! # Returning an abandoned trolley
+//! `POST /api/v1/trolleys/{n}/return` (cashier, admin; [`Shop::return_trolley`]): a trolley
+//! left in the store, shopping or free, with an open bill. The bill is closed as `abandoned`
+//! first (durable, kept in the log, never paid, no receipt), then the fleet ends its trip and
+//! sends it to the trolley bay (`returning`, `parked`), as after a collect; a restart that finds
+//! a shopping trolley whose latest bill is abandoned sends it (`runtime::live`). A trolley
+//! mid-checkout or paid (its trip under way, or its bill submitted) is 409. A repeat finds no
+//! open bill and the trip over (`released`, `returning`, `parked`): `already_returned: true`,
+//! nothing changed.
+//!
 //! # Payments
 //! Idempotent on `payment_id`, also after the bill retired and after a restart: the `paid` log
 //! row carries the id in `bill_event.payment_id` (unique, migration 0005), looked up first. Then
@@ -39,7 +61,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::db::Db;
 use crate::domain::actor::Actor;
-use crate::domain::bill::{BillError, BillEvent, ScanId};
+use crate::domain::bill::{BillError, BillEvent, BillState, ScanId};
 use crate::domain::money::Minor;
 use crate::domain::till_queue::{QueueError, TillId};
 use crate::domain::trip::TripPhase;
@@ -76,6 +98,34 @@ pub enum ShopError {
         /// The trolley.
         trolley: u32,
         /// Where its trip is (`free (no trip)` without one).
+        phase: String,
+    },
+    /// Cancel: the trolley has been let into its till, or is past it.
+    #[error(
+        "trolley {trolley} is {phase}: a checkout can be cancelled only while the trolley drives to its till queue or waits in it (to_queue, queued)"
+    )]
+    NotCancellable {
+        /// The trolley.
+        trolley: u32,
+        /// Where its trip is.
+        phase: String,
+    },
+    /// Cancel: a free trolley with no checkout to undo.
+    #[error("trolley {trolley} is {phase} and its bill is not checked out: nothing to cancel")]
+    NothingToCancel {
+        /// The trolley.
+        trolley: u32,
+        /// Where its trip is (`free (no trip)` without one).
+        phase: String,
+    },
+    /// Return: the trolley's trip is under way or its bill is checked out or paid.
+    #[error(
+        "trolley {trolley} is {phase}: only a trolley left while shopping (or free) can be returned; one that checked out must be cancelled or paid first"
+    )]
+    NotReturnable {
+        /// The trolley.
+        trolley: u32,
+        /// Where its trip is, or its bill's state.
         phase: String,
     },
     /// Payment: `payment_id` is not 1 to 64 printable ASCII characters.
@@ -228,6 +278,38 @@ pub struct CollectAnswer {
     pub already_collected: bool,
 }
 
+/// What a checkout cancel answers: the bill, open again, and where the trolley is now.
+#[derive(Debug, Clone, Serialize)]
+pub struct CancelAnswer {
+    /// The trolley.
+    pub trolley: u32,
+    /// Its phase now: `shopping` (driving back to where checkout was pressed), or `null` for a
+    /// free trolley whose refused checkout left its bill submitted.
+    pub phase: Option<TripPhase>,
+    /// Whether the checkout was cancelled before this call (a repeat: nothing changed).
+    pub already_cancelled: bool,
+    /// The bill, `open`.
+    pub bill: BillAnswer,
+}
+
+/// What a return answers: where the trolley is now and the bill it closed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct ReturnAnswer {
+    /// The trolley.
+    pub trolley: u32,
+    /// Its phase now: `returning` (to its bay spot), `released` (every spot is held: it waits
+    /// for one), or `parked`.
+    pub phase: Option<TripPhase>,
+    /// The bill closed as abandoned by this call (`None`: it had none open).
+    pub abandoned_bill: Option<i64>,
+    /// Whether the trolley was returned before this call (a repeat: nothing changed).
+    pub already_returned: bool,
+}
+
+fn phase_name(p: Option<TripPhase>) -> String {
+    p.map_or("free (no trip)".to_owned(), |p| p.to_string())
+}
+
 /// The trip of a trolley that already has a till.
 fn assigned(p: &PhaseInfo) -> Option<TripAnswer> {
     let has_till = matches!(
@@ -318,6 +400,110 @@ impl Shop {
             Err(FleetError::Trip(_)) => over(now, true).ok_or_else(|| refused(now)),
             Err(e) => Err(e.into()),
         }
+    }
+
+    /// The customer cancels trolley `n`'s checkout (see the module doc).
+    pub async fn cancel_checkout(&self, n: i64) -> Result<CancelAnswer, ShopError> {
+        let fleet = self.live.fleet()?;
+        let number = number(n)?;
+        let answer = |phase, already_cancelled, bill| CancelAnswer {
+            trolley: number,
+            phase,
+            already_cancelled,
+            bill,
+        };
+        let before = fleet.trolley(number).await?.phase.phase;
+        match before {
+            Some(TripPhase::ToQueue | TripPhase::Queued) => {}
+            p if p.is_none_or(|p| p == TripPhase::Shopping || p.is_over()) => {
+                let bill = self.bills.get(n).await?;
+                if bill.view.state == BillState::Submitted {
+                    // A refused checkout (no open till) left the bill submitted: open it again.
+                    let (_, bill) = self.bills.event(n, BillEvent::CancelCheckout).await?;
+                    return Ok(answer(p, false, bill));
+                }
+                if p == Some(TripPhase::Shopping) {
+                    // A repeat: shopping with its bill open already.
+                    return Ok(answer(p, true, bill));
+                }
+                return Err(ShopError::NothingToCancel {
+                    trolley: number,
+                    phase: phase_name(p),
+                });
+            }
+            p => {
+                return Err(ShopError::NotCancellable {
+                    trolley: number,
+                    phase: phase_name(p),
+                });
+            }
+        }
+        let (_, bill) = self.bills.event(n, BillEvent::CancelCheckout).await?;
+        match fleet.cancel_checkout(number).await {
+            Ok(()) => {
+                let now = fleet.trolley(number).await?.phase.phase;
+                Ok(answer(now, false, bill))
+            }
+            Err(FleetError::Trip(_)) => {
+                let now = fleet.trolley(number).await?.phase.phase;
+                if now == Some(TripPhase::Shopping) {
+                    // A concurrent cancel won.
+                    return Ok(answer(now, true, self.bills.get(n).await?));
+                }
+                // Let into its till meanwhile: the cashier must find the bill frozen.
+                self.bills.event(n, BillEvent::Submit).await?;
+                Err(ShopError::NotCancellable {
+                    trolley: number,
+                    phase: phase_name(now),
+                })
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// A cashier returns trolley `n`, left in the store (see the module doc).
+    pub async fn return_trolley(&self, n: i64) -> Result<ReturnAnswer, ShopError> {
+        let fleet = self.live.fleet()?;
+        let number = number(n)?;
+        let before = fleet.trolley(number).await?.phase.phase;
+        let refused = |phase: String| ShopError::NotReturnable {
+            trolley: number,
+            phase,
+        };
+        if !before.is_none_or(|p| p == TripPhase::Shopping || p.is_over()) {
+            return Err(refused(phase_name(before)));
+        }
+        let bill = self.bills.get(n).await?;
+        let abandoned_bill = match (bill.view.state, bill.id) {
+            (BillState::Open, Some(id)) => {
+                self.bills.event(n, BillEvent::Abandon).await?;
+                Some(id)
+            }
+            (BillState::Open, None) => None,
+            (state, _) => {
+                return Err(refused(format!(
+                    "{} (its bill is {state})",
+                    phase_name(before)
+                )));
+            }
+        };
+        let already_returned = abandoned_bill.is_none() && before.is_some_and(TripPhase::is_over);
+        match fleet.send_back(number, abandoned_bill.is_some()).await {
+            Ok(()) => {}
+            // Checked out meanwhile (its bill, closed, cannot be): refuse as if it had been.
+            Err(FleetError::Trip(_)) => {
+                let now = fleet.trolley(number).await?.phase.phase;
+                return Err(refused(phase_name(now)));
+            }
+            Err(e) => return Err(e.into()),
+        }
+        let phase = fleet.trolley(number).await?.phase.phase;
+        Ok(ReturnAnswer {
+            trolley: number,
+            phase,
+            abandoned_bill,
+            already_returned,
+        })
     }
 
     /// A scanner scans `code` into trolley `n`'s bill.

@@ -26,6 +26,7 @@ const state = {
   bills: new Map(), // trolley → {state,total_minor,item_count}
   atTillSince: new Map(), // trolley → ms when first seen with its bill at the till (for text)
   atPickupSince: new Map(), // trolley → ms when seen arriving at the pickup bay (for text)
+  billChangedAt: new Map(), // trolley → ms of its bill's last change seen (for `abandoned`'s text)
   audits: new Map(),
   auditLoading: new Set(),
   alerts: new Map(), // `${kind}:${trolley}` → { kind, trolley, since }: the server decides them
@@ -321,6 +322,7 @@ function onEvent(msg) {
       else if (msg.kind === 'on_plan') removeAlert('off_plan', msg.trolley);
       else if (msg.kind === 'bill_long') addAlert('bill_long', msg.trolley, state.atTillSince.get(msg.trolley));
       else if (msg.kind === 'pickup_long') addAlert('pickup_long', msg.trolley, state.atPickupSince.get(msg.trolley));
+      else if (msg.kind === 'abandoned') addAlert('abandoned', msg.trolley, state.billChangedAt.get(msg.trolley));
       else addAlert(msg.kind, msg.trolley);
       break;
     case 'call':
@@ -331,6 +333,9 @@ function onEvent(msg) {
       loadMap();
       return;
     case 'bill':
+      // Any committed change of its bill (a scan, a checkout, a return) ends `abandoned`.
+      removeAlert('abandoned', msg.trolley);
+      state.billChangedAt.set(msg.trolley, Date.now());
       setBill(msg);
       state.audits.delete(msg.trolley);
       if (inLine(msg.trolley)) ensureAudit(msg.trolley);
@@ -383,6 +388,7 @@ const ALERT_TEXT = {
   help: (n) => `Trolley ${n}: the customer asks for help`,
   bill_long: (n, since) => `Trolley ${n}: bill open at the till for ${duration(Date.now() - since)}`,
   pickup_long: (n, since) => `Trolley ${n}: waiting at the pickup bay for ${duration(Date.now() - since)}`,
+  abandoned: (n, since) => `Trolley ${n}: no scan for ${duration(Date.now() - since)} — left in the store?`,
 };
 
 function addAlert(kind, trolley, since) {

@@ -439,6 +439,37 @@ impl Fleet {
     /// collect survives a crash right after it.
     pub async fn taken(&self, n: u32) -> Result<(), FleetError> {
         let sent = self.ask(|r| Cmd::Taken(n, r)).await?;
+        self.durable(sent).await
+    }
+
+    /// The customer cancelled trolley `n`'s checkout (its bill is open again): while it drives
+    /// to its queue or waits in it (`to_queue`, `queued`; else [`FleetError::Trip`]) it leaves
+    /// the queue, the trolleys behind it move up, and it drives back to where checkout was
+    /// pressed, `shopping`. The service's `Shop::cancel_checkout` calls it.
+    ///
+    /// Answers once the change is durable (the records it made are saved), like
+    /// [`Fleet::taken`].
+    pub async fn cancel_checkout(&self, n: u32) -> Result<(), FleetError> {
+        let sent = self.ask(|r| Cmd::CancelCheckout(n, r)).await?;
+        self.durable(sent).await
+    }
+
+    /// A cashier returns trolley `n`, left in the store (its bill closed as abandoned): a
+    /// shopping or free trolley's trip ends (`released`) and it drives back to a free spot of the
+    /// trolley bay (`returning`, `parked`), as after a collect. A trolley returning or parked
+    /// already is left alone unless `used` (its bill was just closed: a customer took it from
+    /// the bay with a scanner alone, so it may stand anywhere), then it is sent home afresh; one
+    /// whose trip is under way (checked out, at its till, paid) is refused
+    /// ([`FleetError::Trip`]). The service's `Shop::return_trolley` calls it.
+    ///
+    /// Answers once the change is durable, like [`Fleet::taken`].
+    pub async fn send_back(&self, n: u32, used: bool) -> Result<(), FleetError> {
+        let sent = self.ask(|r| Cmd::SendBack(n, used, r)).await?;
+        self.durable(sent).await
+    }
+
+    /// Waits until the persister has handled `sent` records.
+    async fn durable(&self, sent: u64) -> Result<(), FleetError> {
         let mut handled = self.inner.handled.clone();
         handled
             .wait_for(|&h| h >= sent)
