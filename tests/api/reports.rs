@@ -1,11 +1,11 @@
-//! The day's report (issue 13): on a day of sales at two tills and a refund, it equals the sum
-//! of that day's receipts, in JSON and in CSV; another day is empty; and a bad day, a missing
+//! The day's report (issue 13): on a day of sales at two tills, a refund and an abandoned
+//! trolley, it equals the sum of that day's receipts and counts the abandoned bill, in JSON and in CSV; another day is empty; and a bad day, a missing
 //! one and an Accept it cannot serve are refused.
 
 use serde_json::{Value, json};
 
 use crate::refunds::paid_bill_at;
-use crate::support::{Reply, TestApp, on_both};
+use crate::support::{Reply, TestApp, fill, on_both};
 
 on_both!(the_day_report_is_the_sum_of_the_days_receipts);
 
@@ -52,6 +52,12 @@ async fn the_day_report_is_the_sum_of_the_days_receipts(app: TestApp) {
         )
         .await;
     assert_eq!(refund.status, 201, "{}", refund.text);
+    // A trolley left with items on it, returned by a cashier: its bill is abandoned.
+    fill(&app, 5).await;
+    let r = app
+        .post("/api/v1/trolleys/5/return", &app.cashier(), json!({}))
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
     if today(&app) != day {
         return; // midnight passed mid-test: the receipts span two days
     }
@@ -85,7 +91,7 @@ async fn the_day_report_is_the_sum_of_the_days_receipts(app: TestApp) {
         .map(|b| b["item_count"].as_i64().unwrap())
         .sum();
     assert_eq!(rep["items"], items);
-    assert_eq!(rep["abandoned"], 0);
+    assert_eq!(rep["abandoned"], 1, "the returned trolley's bill: {rep}");
     // Per till and method: till 1 card took a, gave back the refund in cash; till 2 the rest.
     let row = |till: i64, method: &str| {
         rep["tills"]

@@ -550,6 +550,7 @@ async fn a_pose_taken_before_a_record_never_overwrites_it(app: TestApp) {
         lines: 0,
         pose: at(5.0),
         seq: u64::MAX / 2,
+        checkout_at: None,
     };
     save_trip(db, &record).await.unwrap();
     let pose_of_9 = || async {
