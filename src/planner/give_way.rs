@@ -115,11 +115,27 @@ fn is_threat(
     let (c, bound) = o.bounding_circle_at(o.now);
     let u = o.velocity;
     let speed = u.norm();
-    timed.iter().enumerate().any(|(j, &(p, dir))| {
-        let t = j as Real * SAMPLE_S;
+    timed.iter().enumerate().any(|(j, &(_, dir))| {
         let against = any_direction || dir.dot(&u) <= AGAINST_COS * speed * dir.norm().max(1e-6);
-        against && (p - (c + u * t)).norm() < reach_m + bound
+        against && closest(timed, j, c, u) < reach_m + bound
     })
+}
+
+/// How close the trolley driving `timed` comes to a disc centre starting at `c` and moving at
+/// `u` between sample `j` and the next (both moving straight meanwhile) [m]. Not only at the
+/// samples: a trolley and a person closing at 2.5 m/s move 0.6 m past each other between two
+/// samples, and checked at the samples alone the closest moment fell between them (a refuge
+/// left while a person came on 3 cm inside the margin and the slack).
+fn closest(
+    timed: &[(Point2<Real>, Vector2<Real>)],
+    j: usize,
+    c: Point2<Real>,
+    u: Vector2<Real>,
+) -> Real {
+    let rel = |k: usize| timed[k].0 - (c + u * (k as Real * SAMPLE_S));
+    let a = rel(j);
+    let b = if j + 1 < timed.len() { rel(j + 1) } else { a };
+    segment_distance(Point2::origin(), Point2::from(a), Point2::from(b))
 }
 
 /// How the trolley sets off along a way from velocity `v0`: see [`start_along`].
@@ -402,10 +418,7 @@ fn best_refuge(
         let safe = moving.iter().all(|o| {
             let (c, bound) = o.bounding_circle_at(o.now);
             let keep = (r + bound + margin(o.kind)).min((here - c).norm() - 1e-3);
-            timed
-                .iter()
-                .enumerate()
-                .all(|(j, (p, _))| (p - (c + o.velocity * (j as Real * SAMPLE_S))).norm() >= keep)
+            (0..timed.len()).all(|j| closest(&timed, j, c, o.velocity) >= keep)
         });
         if safe {
             let refuge = Refuge {
@@ -606,6 +619,21 @@ mod tests {
             "{timed:?}"
         );
         assert!(timed.iter().all(|(q, _)| q.x.abs() < 1e-6));
+    }
+
+    #[test]
+    fn the_closest_moment_between_two_samples_counts() {
+        // A trolley 0.6 m along in a sample's 0.25 s, a person 0.7 m to the side coming the
+        // other way at 2.4 m/s: 0.92 m apart at both samples, 0.7 m halfway between them.
+        let timed = [
+            (Point2::new(0.0, 0.0), Vector2::new(1.0, 0.0)),
+            (Point2::new(0.6, 0.0), Vector2::new(1.0, 0.0)),
+        ];
+        let d = closest(&timed, 0, Point2::new(0.6, 0.7), Vector2::new(-2.4, 0.0));
+        assert!((d - 0.7).abs() < 1e-5, "{d}");
+        // The last sample stands for itself.
+        let d = closest(&timed, 1, Point2::new(0.6, 0.7), Vector2::new(-2.4, 0.0));
+        assert!((d - 0.92195).abs() < 1e-4, "{d}");
     }
 
     #[test]
