@@ -396,9 +396,11 @@ async fn a_returning_trolley_survives_a_restart(app: TestApp) {
     serve_until_ready(&app, &[4, 6]).await;
     assert_eq!(collect(&app, 4, &app.cashier()).await.status, 200);
     until_phase(&app, 4, "parked", WAIT).await;
-    let parked_at = trolley(&app, 4).await["pose"].clone();
     let r = collect(&app, 6, &app.cashier()).await;
     assert_eq!(r.body["phase"], "returning", "{}", r.text);
+    // Where it stands when the server stops (it comes to rest on its spot after the phase
+    // changes; compared from that moment, a busy machine's late reads counted its settling).
+    let parked_at = trolley(&app, 4).await["pose"].clone();
     let db = app.stop().await;
 
     let app = TestApp::start_on(db, FAST).await;
