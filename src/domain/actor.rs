@@ -29,6 +29,14 @@ pub enum Actor {
     Simulated,
 }
 
+impl Actor {
+    /// How a receipt or a report names who did it: the [`Display`](fmt::Display) form, or
+    /// `not recorded` for acts from before actors were recorded.
+    pub fn name_of(actor: Option<&Actor>) -> String {
+        actor.map_or_else(|| "not recorded".to_owned(), ToString::to_string)
+    }
+}
+
 impl fmt::Display for Actor {
     /// `anna`, `admin device 3`, `simulated cashier`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {

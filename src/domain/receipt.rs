@@ -26,6 +26,7 @@
 
 use std::fmt::Write as _;
 
+use crate::domain::actor::Actor;
 use crate::domain::bill::{BillState, BillView, LineView, Payment};
 use crate::domain::money::{Minor, VatRate};
 
@@ -157,10 +158,7 @@ impl Receipt {
     }
 
     fn cashier(&self) -> String {
-        self.payment
-            .actor
-            .as_ref()
-            .map_or_else(|| "not recorded".to_owned(), ToString::to_string)
+        Actor::name_of(self.payment.actor.as_ref())
     }
 
     fn till(&self) -> String {
@@ -172,18 +170,7 @@ impl Receipt {
     /// The receipt for a till printer: lines of at most [`COLUMNS`] characters, each ending in
     /// `\n`.
     pub fn text(&self, store: &StoreInfo) -> String {
-        let mut out = Vec::new();
-        for l in wrap(&store.name, COLUMNS) {
-            out.push(centre(&l));
-        }
-        for part in address_lines(&store.address) {
-            for l in wrap(part, COLUMNS) {
-                out.push(centre(&l));
-            }
-        }
-        for l in wrap(&format!("VAT no. {}", store.vat_number), COLUMNS) {
-            out.push(centre(&l));
-        }
+        let mut out = store_header(store);
         let rule = "-".repeat(COLUMNS);
         out.push(rule.clone());
         out.extend(two_col(&format!("Receipt {}", self.number), &self.issued));
@@ -440,6 +427,24 @@ fn percent(rate: VatRate) -> String {
 /// `532` g → `0.532`.
 fn kilograms(g: u32) -> String {
     format!("{}.{:03}", g / 1000, g % 1000)
+}
+
+/// The store's name, address and VAT number, each wrapped and centred: the top of every text
+/// receipt, a sale's or a refund's.
+fn store_header(store: &StoreInfo) -> Vec<String> {
+    let mut out = Vec::new();
+    for l in wrap(&store.name, COLUMNS) {
+        out.push(centre(&l));
+    }
+    for part in address_lines(&store.address) {
+        for l in wrap(part, COLUMNS) {
+            out.push(centre(&l));
+        }
+    }
+    for l in wrap(&format!("VAT no. {}", store.vat_number), COLUMNS) {
+        out.push(centre(&l));
+    }
+    out
 }
 
 /// The address split at `;` and newlines, trimmed, empty parts dropped.

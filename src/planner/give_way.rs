@@ -506,56 +506,18 @@ mod tests {
     #[test]
     fn only_people_coming_against_the_trolley_are_threats() {
         let way = [Point2::new(0.0, 0.0), Point2::new(10.0, 0.0)];
-        let margin = |_| 0.1;
         let p = profile();
-        assert!(threatened(
-            &p,
-            &[person(6.0, 0.0, -1.2)],
-            0.25,
-            margin,
-            &way,
-            Vector2::zeros(),
-            Look::Ahead
-        ));
+        let threat = |o: MovingObstacle| {
+            threatened(&p, &[o], 0.25, |_| 0.1, &way, Vector2::zeros(), Look::Ahead)
+        };
+        assert!(threat(person(6.0, 0.0, -1.2)));
         // The same person walking ahead, or standing: no.
-        assert!(!threatened(
-            &p,
-            &[person(6.0, 0.0, 0.8)],
-            0.25,
-            margin,
-            &way,
-            Vector2::zeros(),
-            Look::Ahead
-        ));
-        assert!(!threatened(
-            &p,
-            &[person(6.0, 0.0, 0.0)],
-            0.25,
-            margin,
-            &way,
-            Vector2::zeros(),
-            Look::Ahead
-        ));
+        assert!(!threat(person(6.0, 0.0, 0.8)));
+        assert!(!threat(person(6.0, 0.0, 0.0)));
         // Coming against it two metres to the side: no.
-        assert!(!threatened(
-            &p,
-            &[person(6.0, 2.0, -1.2)],
-            0.25,
-            margin,
-            &way,
-            Vector2::zeros(),
-            Look::Ahead
-        ));
+        assert!(!threat(person(6.0, 2.0, -1.2)));
         // Far off: not within the horizon.
-        assert!(!threatened(
-            &p,
-            &[person(60.0, 0.0, -1.2)],
-            0.25,
-            margin,
-            &way,
-            Vector2::zeros(),
-            Look::Ahead
-        ));
+        assert!(!threat(person(60.0, 0.0, -1.2)));
     }
 
     #[test]

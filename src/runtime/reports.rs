@@ -2,6 +2,7 @@
 //! the store's time zone, each sale's bill (replayed from its log) and each refund as stored.
 
 use crate::db::{self, Db};
+use crate::domain::actor::Actor;
 use crate::domain::money::Overflow;
 use crate::domain::report::{self, DayReport, Refunded, Sale};
 use crate::runtime::bills::{self, WriterError};
@@ -69,10 +70,7 @@ pub async fn day(
                     number: r.number,
                     till: payment.till,
                     method: payment.method.clone(),
-                    cashier: payment
-                        .actor
-                        .as_ref()
-                        .map_or_else(|| "not recorded".to_owned(), ToString::to_string),
+                    cashier: Actor::name_of(payment.actor.as_ref()),
                     total_minor: bill.total_minor,
                     vat: bill.vat.clone(),
                     items: bill.item_count,
@@ -93,10 +91,7 @@ pub async fn day(
                     number: r.number,
                     till: f.till,
                     method: f.method.as_str().to_owned(),
-                    cashier: f
-                        .actor
-                        .as_ref()
-                        .map_or_else(|| "not recorded".to_owned(), ToString::to_string),
+                    cashier: Actor::name_of(f.actor.as_ref()),
                     amount_minor: f.amount_minor,
                     vat: f.vat,
                 });

@@ -5,7 +5,8 @@
 use std::fmt::Write as _;
 
 use super::{
-    COLUMNS, CSS, SCRIPT, StoreInfo, address_lines, centre, escape, letter, percent, two_col, wrap,
+    COLUMNS, CSS, SCRIPT, StoreInfo, address_lines, centre, escape, letter, percent, store_header,
+    two_col, wrap,
 };
 use crate::domain::money::{Currency, Minor, VatRate};
 use crate::domain::refund::{Refund, RefundLine};
@@ -64,10 +65,7 @@ impl RefundReceipt {
     }
 
     fn cashier(&self) -> String {
-        self.refund
-            .actor
-            .as_ref()
-            .map_or_else(|| "not recorded".to_owned(), ToString::to_string)
+        crate::domain::actor::Actor::name_of(self.refund.actor.as_ref())
     }
 
     fn till(&self) -> String {
@@ -79,18 +77,7 @@ impl RefundReceipt {
     /// The receipt for a till printer: lines of at most [`COLUMNS`] characters, each ending in
     /// `\n`.
     pub fn text(&self, store: &StoreInfo) -> String {
-        let mut out = Vec::new();
-        for l in wrap(&store.name, COLUMNS) {
-            out.push(centre(&l));
-        }
-        for part in address_lines(&store.address) {
-            for l in wrap(part, COLUMNS) {
-                out.push(centre(&l));
-            }
-        }
-        for l in wrap(&format!("VAT no. {}", store.vat_number), COLUMNS) {
-            out.push(centre(&l));
-        }
+        let mut out = store_header(store);
         let rule = "-".repeat(COLUMNS);
         out.push(rule.clone());
         out.push(centre("REFUND"));

@@ -1064,48 +1064,38 @@ mod tests {
         let mut i = inputs(0);
         i.goal = Some(order(1, map.aisles[0]));
         d.tick(i, &around);
-        // The device says the trolley stands 1.5 m from where the plan has it: off its plan.
         let p = map.bay[0];
-        let mut i = inputs(100);
-        i.device = DeviceState {
+        // Connected, reporting the trolley `dx` east of the bay at `t` ms; or gone.
+        let at = |dx: Real, t: u64| DeviceState {
             connected: true,
             since_ms: 0,
             pose: Some(DevicePose {
                 pose: Pose {
-                    x: p.x + 1.5,
+                    x: p.x + dx,
                     y: p.y,
                     ..Pose::default()
                 },
-                received_ms: 90,
+                received_ms: t,
                 measured_ms: None,
             }),
             plans: false,
         };
-        d.tick(i, &around); // the first pose places the trolley
-        let mut i = inputs(200);
-        i.device = DeviceState {
-            connected: true,
-            since_ms: 0,
-            pose: Some(DevicePose {
-                pose: Pose {
-                    x: p.x - 1.5,
-                    y: p.y,
-                    ..Pose::default()
-                },
-                received_ms: 190,
-                measured_ms: None,
-            }),
-            plans: false,
-        };
-        let e = d.tick(i, &around);
-        assert!(e.contains(&Effect::Alert(AlertKind::OffPlan)), "{e:?}");
-        let mut i = inputs(300);
-        i.device = DeviceState {
+        let gone = DeviceState {
             connected: false,
             since_ms: 0,
             pose: None,
             plans: false,
         };
+        let mut i = inputs(100);
+        i.device = at(1.5, 90);
+        d.tick(i, &around); // the first pose places the trolley
+        // Then the device says it stands 3 m from there: off its plan.
+        let mut i = inputs(200);
+        i.device = at(-1.5, 190);
+        let e = d.tick(i, &around);
+        assert!(e.contains(&Effect::Alert(AlertKind::OffPlan)), "{e:?}");
+        let mut i = inputs(300);
+        i.device = gone;
         let e = d.tick(i, &around);
         assert!(e.contains(&Effect::Alert(AlertKind::OnPlan)), "{e:?}");
     }
