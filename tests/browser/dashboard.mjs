@@ -138,6 +138,18 @@ async function scanAndCheckout(n, lines) {
   return r.body;
 }
 
+/** Waits until trolley `n` stands in its till's lane (queued, or further on). */
+async function inLane(n) {
+  const until = Date.now() + LONG;
+  for (;;) {
+    const r = await rest('GET', `/api/v1/trolleys/${n}`, creds.admin);
+    check(r.status === 200, `trolley ${n}: ${r.status} ${r.text}`);
+    if (['queued', 'to_till', 'at_till'].includes(r.body.phase)) return;
+    check(Date.now() < until, `trolley ${n} did not reach its lane: ${r.text}`);
+    await sleep(250);
+  }
+}
+
 /** Signs in through the form (a wrong password first, when `tryWrong`). */
 async function signIn(page, tryWrong) {
   await page.goto(base + '/');
@@ -411,6 +423,10 @@ try {
   check(plain.length >= 5, 'plain demo products');
   const trip = await scanAndCheckout(7, [[plain[0], 3], [plain[1], 1], [plain[2], 2]]);
   log('trolley 7 checked out to till', trip.trip.till);
+  // A trolley still on its way gives its place to one already standing in the lane behind it
+  // (TillQueues::reorder), so the others check out once trolley 7 stands in its lane: the
+  // page then knows which trolley its till serves first.
+  await inLane(7);
   const others = [];
   others.push(await scanAndCheckout(12, [[plain[3], 2], ...(adult.length ? [[adult[0], 1]] : [])]));
   others.push(await scanAndCheckout(4, [[plain[4], 4]]));
