@@ -1094,6 +1094,19 @@ async fn issue_13_a_cancelled_checkout_leaves_its_queue_and_the_trolleys_behind_
             && home
     })
     .await;
+    // Home, its way back is over, durably: the record forgets where checkout was pressed.
+    let mut rest = 0;
+    while run
+        .store
+        .load()
+        .0
+        .iter()
+        .any(|r| r.trolley == middle && r.checkout_at.is_some())
+    {
+        rest += 1;
+        assert!(rest < 100, "the way back never ended in the record");
+        tokio::time::sleep(tick(fleet)).await;
+    }
     let (records, queues) = run.store.load();
     run.stop().await;
 
@@ -1107,6 +1120,9 @@ async fn issue_13_a_cancelled_checkout_leaves_its_queue_and_the_trolleys_behind_
         (Some(at_till), vec![head, back])
     );
     assert_eq!(phase_of(&snap, middle), Some(TripPhase::Shopping));
+    // Its way back was over: it has no goal, so it stays where its customer has it.
+    tokio::time::sleep(tick(fleet) * 5).await;
+    assert_eq!(fleet.drive_mode(middle), Some(DriveMode::Idle));
     // It checks out again from where it stands, and is queued behind the others.
     let a = fleet.checkout(middle, 3).await.unwrap();
     assert_eq!((a.till, a.queue_position), (1, 3));

@@ -743,6 +743,19 @@ impl Controller {
             Target::Bay(_) if u.trip.is_some_and(|t| t.phase == TripPhase::Returning) => {
                 self.apply(n, TripEvent::Parked)
             }
+            // A cancelled checkout is back where checkout was pressed: its way back is over,
+            // durably, so a restart does not drive it there again from wherever its customer
+            // has pushed it since.
+            Target::Free(_)
+                if u.checkout_at.is_some()
+                    && u.trip.is_some_and(|t| t.phase == TripPhase::Shopping) =>
+            {
+                if let Some(u) = self.units.get_mut(&n) {
+                    u.checkout_at = None;
+                }
+                self.record(n);
+                Ok(())
+            }
             _ => Ok(()),
         };
         if let Err(e) = res {
