@@ -484,7 +484,9 @@ function renderAlerts() {
   }
   list.replaceChildren(...alerts.map((a) => el('li', { class: `alert alert-${a.kind}`, 'data-kind': a.kind },
     el('span', { text: ALERT_TEXT[a.kind] ? ALERT_TEXT[a.kind](a.trolley, a.since) : `Trolley ${a.trolley}: ${a.kind}` }),
-    el('button', { type: 'button', class: 'quiet', onclick: () => openBill(a.trolley), text: 'Open' }))));
+    a.kind === 'abandoned'
+      ? el('button', { type: 'button', class: 'quiet', 'data-action': 'return', onclick: () => openBill(a.trolley), text: 'Open · return' })
+      : el('button', { type: 'button', class: 'quiet', onclick: () => openBill(a.trolley), text: 'Open' }))));
 }
 
 // ---------- the bill dialog ----------
@@ -605,8 +607,60 @@ function renderBill(n, bill, log) {
     type: 'button', class: 'primary', 'data-action': 'pay', disabled: !(bill.state === 'at_till' && t.till != null),
     onclick: () => takePayment(n, t.till, bill), text: `Take payment · ${money(bill.total_minor, cur)}`,
   }));
+  if (t.phase === 'to_queue' || t.phase === 'queued') {
+    actions.push(el('button', {
+      type: 'button', 'data-action': 'cancel-checkout', onclick: () => cancelCheckout(n), text: 'Cancel checkout',
+    }));
+  }
+  if (returnable(t, bill)) {
+    actions.push(el('button', {
+      type: 'button', 'data-action': 'return', onclick: () => returnTrolley(n, bill), text: 'Return to bay',
+    }));
+  }
   if (!atTill) actions.push(el('span', { class: 'hint', text: 'Payment opens when the trolley is at the till.' }));
   $('bill-actions').replaceChildren(...actions);
+}
+
+/**
+ * The server returns a trolley that is shopping (its open bill closed as abandoned), free, or
+ * done with its trip; mid-checkout or paid it is 409, so the button is not offered then.
+ */
+function returnable(t, bill) {
+  const phase = t.phase || null;
+  if (bill.state === 'submitted' || bill.state === 'at_till' || bill.state === 'paid') return phase === 'released';
+  return phase == null || phase === 'shopping' || phase === 'released';
+}
+
+function cancelCheckout(n) {
+  confirmAction({
+    title: `Cancel the checkout of trolley ${n}?`,
+    body: [el('p', { text: 'The trolley leaves its queue, the ones behind it move up, and its bill opens again. It drives back to where checkout was pressed.' })],
+    okText: 'Cancel checkout',
+    onOk: async () => {
+      await api('POST', `/api/v1/trolleys/${n}/checkout/cancel`);
+      flash(`Trolley ${n}: checkout cancelled.`);
+      await refreshBillDialog();
+    },
+  });
+}
+
+function returnTrolley(n, bill) {
+  const open = bill.state === 'open' && bill.lines.length;
+  confirmAction({
+    title: `Return trolley ${n} to the bay?`,
+    body: [el('p', {
+      text: open
+        ? `Its open bill (${bill.item_count} items, ${money(bill.total_minor, bill.currency || state.currency)}) is closed as abandoned: kept in the log, never paid. The trolley then drives itself to the trolley bay.`
+        : 'The trolley drives itself to the trolley bay.',
+    })],
+    okText: 'Return to bay',
+    onOk: async () => {
+      await api('POST', `/api/v1/trolleys/${n}/return`);
+      removeAlert('abandoned', n);
+      flash(`Trolley ${n} is on its way to the bay.`);
+      await refreshBillDialog();
+    },
+  });
 }
 
 async function callCustomer(n, till) {
@@ -870,3 +924,133 @@ $('report-form').addEventListener('submit', (e) => {
 $('report-csv').addEventListener('click', () => downloadReportCsv($('report-date').value));
 $('report-dialog').querySelector('[data-close]').addEventListener('click', () => $('report-dialog').close());
 
+
+// ---------- refunds ----------
+
+/**
+ * Money back on a paid bill: the cashier finds it by the bill number on its receipt, picks the
+ * units each line gives back (never more than remain: the server decides, in one transaction),
+ * a reason and a method. One `refund_id` per opened form, so a retry refunds once.
+ */
+async function findRefundBill(id) {
+  const body = $('refund-body');
+  body.replaceChildren(el('p', { class: 'empty', text: 'Loading…' }));
+  try {
+    const [bill, refunds] = await Promise.all([
+      api('GET', `/api/v1/bills/${id}`),
+      api('GET', `/api/v1/bills/${id}/refunds`),
+    ]);
+    renderRefundForm(id, bill, refunds);
+  } catch (e) {
+    if (e instanceof ApiError && e.status === 401) return showLogin('Please sign in.');
+    const text = e instanceof ApiError && e.status === 404 ? `There is no bill ${id}.` : `The bill cannot be read: ${e.message}`;
+    body.replaceChildren(el('p', { class: 'error', role: 'alert', text }));
+  }
+}
+
+/** Units of each line already given back over `refunds`. */
+function refundedUnits(refunds) {
+  const done = new Map();
+  for (const r of refunds) for (const l of r.lines) done.set(l.line, (done.get(l.line) || 0) + l.quantity);
+  return done;
+}
+
+function renderRefundForm(id, bill, refunds) {
+  const cur = bill.currency || state.currency;
+  const body = $('refund-body');
+  if (bill.state !== 'paid' || !bill.payment) {
+    body.replaceChildren(el('p', { class: 'error', role: 'alert', text: `Bill ${id} is not paid (${bill.state}): nothing to refund.` }));
+    return;
+  }
+  const done = refundedUnits(refunds);
+  const inputs = [];
+  const rows = bill.lines.map((l) => {
+    const sold = l.weight_g != null ? 1 : l.quantity;
+    const left = sold - (done.get(l.line) || 0);
+    const input = el('input', {
+      type: 'number', min: 0, max: left, value: 0, step: 1, class: 'qty', 'data-line': l.line,
+      disabled: left <= 0, 'aria-label': `Units of line ${l.line} to give back`,
+    });
+    inputs.push(input);
+    return el('tr', { 'data-line': l.line },
+      el('td', { text: l.line }),
+      el('td', { text: l.name }),
+      el('td', { class: 'num', text: lineAmount(l) }),
+      el('td', { class: 'num', text: money(l.line_total_minor, cur) }),
+      el('td', { class: 'num', text: left > 0 ? `${left} left` : 'refunded' }),
+      el('td', { class: 'num' }, input));
+  });
+  const reason = el('input', { id: 'refund-reason', required: true, maxlength: 500, autocomplete: 'off' });
+  const quick = ['Damaged', 'Out of date', 'Charged twice', 'Customer changed their mind'].map((r) =>
+    el('button', { type: 'button', class: 'quiet small', onclick: () => { reason.value = r; }, text: r }));
+  const method = el('select', { id: 'refund-method' },
+    ...['card', 'cash'].map((m) => el('option', { value: m, selected: m === bill.payment.method, text: m === 'card' ? 'Card' : 'Cash' })));
+  const error = el('p', { class: 'error', role: 'alert', hidden: true });
+  const submit = el('button', { type: 'submit', class: 'primary', id: 'refund-submit', text: 'Give money back' });
+  const refundId = newKey('dash-refund');
+  const form = el('form', { class: 'refund-form' },
+    el('table', { class: 'lines' },
+      el('thead', {}, el('tr', {}, el('th', { text: '#' }), el('th', { text: 'Item' }), el('th', { class: 'num', text: 'Sold' }),
+        el('th', { class: 'num', text: 'Total' }), el('th', { class: 'num', text: 'Left' }), el('th', { class: 'num', text: 'Give back' }))),
+      el('tbody', {}, rows)),
+    el('label', {}, 'Reason ', reason),
+    el('div', { class: 'quick' }, quick),
+    el('label', {}, 'Paid back by ', method),
+    error,
+    el('div', { class: 'confirm-buttons' }, submit));
+  form.addEventListener('submit', async (ev) => {
+    ev.preventDefault();
+    error.hidden = true;
+    const lines = inputs.map((i) => ({ line: +i.dataset.line, quantity: Math.trunc(+i.value || 0) }))
+      .filter((l) => l.quantity > 0);
+    const fail = (text) => { error.hidden = false; error.textContent = text; };
+    if (!lines.length) return fail('Pick at least one unit to give back.');
+    if (!reason.value.trim()) return fail('A reason is required.');
+    submit.disabled = true;
+    try {
+      const refund = await api('POST', `/api/v1/bills/${id}/refunds`,
+        { refund_id: refundId, lines, reason: reason.value.trim(), method: method.value });
+      renderRefundDone(refund, cur);
+    } catch (e) {
+      if (e instanceof ApiError && e.status === 401) return showLogin('Please sign in.');
+      fail(e.message);
+    } finally {
+      submit.disabled = false;
+    }
+  });
+  const before = refunds.length
+    ? el('p', { class: 'small', text: `Refunded before: ${refunds.map((r) => `${money(r.amount_minor, cur)} (receipt ${r.receipt_number})`).join(', ')}` })
+    : null;
+  body.replaceChildren(...[
+    el('p', {}, el('strong', { text: `Bill ${id}` }),
+      ` — paid ${money(bill.payment.amount_minor, cur)} by ${bill.payment.method}${bill.payment.till ? ` at till ${bill.payment.till}` : ''}`),
+    before, form].filter(Boolean));
+}
+
+function renderRefundDone(refund, cur) {
+  $('refund-body').replaceChildren(el('div', { class: 'refund-done', 'data-refund': refund.refund_id, 'data-amount': refund.amount_minor },
+    el('p', { class: 'total' }, el('span', { text: `Give back by ${refund.method}` }), el('strong', { text: money(refund.amount_minor, cur) })),
+    el('ul', {}, refund.lines.map((l) => el('li', { text: `${l.quantity} × ${l.name}: ${money(l.amount_minor, cur)}` }))),
+    el('p', { class: 'small', text: `Refund receipt no. ${refund.receipt_number}, for sale receipt no. ${refund.sale_receipt_number}` }),
+    el('div', { class: 'confirm-buttons' },
+      el('button', {
+        type: 'button', 'data-action': 'print-refund',
+        onclick: () => {
+          const w = window.open(`/api/v1/refunds/${encodeURIComponent(refund.refund_id)}/receipt`, `refund-${refund.refund_id}`);
+          if (!w) flash('The browser blocked the receipt window: allow pop-ups for this page.', true);
+        },
+        text: 'Print refund receipt',
+      }),
+      el('button', { type: 'button', class: 'primary', onclick: () => $('refund-dialog').close(), text: 'Done' }))));
+}
+
+$('open-refund').addEventListener('click', () => {
+  $('refund-dialog').showModal();
+  $('refund-bill').focus();
+});
+$('refund-find').addEventListener('submit', (e) => {
+  e.preventDefault();
+  const id = $('refund-bill').value.trim();
+  if (/^[0-9]+$/.test(id)) findRefundBill(id);
+});
+$('refund-dialog').querySelector('[data-close]').addEventListener('click', () => $('refund-dialog').close());

@@ -36,7 +36,7 @@ const BROWSERS = {
     executablePath: '/usr/bin/chromium',
     args: ['--no-sandbox', '--disable-gpu', '--disable-dev-shm-usage', '--disable-background-networking'],
     suffix: '',
-    shots: ['dashboard', 'bill', 'board', 'tablet', 'tablet-portrait', 'receipt'],
+    shots: ['dashboard', 'bill', 'board', 'tablet', 'tablet-portrait', 'receipt', 'refund'],
   },
   firefox: {
     browser: 'firefox', executablePath: '/usr/bin/firefox-esr', args: [], suffix: '-firefox',
@@ -488,6 +488,8 @@ try {
   const shown = Number(await attr(page, '#bill-dialog [data-change]', 'data-change'));
   check(shown === tendered - total, `receipt change ${shown} = ${tendered} − ${total}`);
   log('paid cash', total, 'tendered', tendered, 'change', shown);
+  const billId = await attr(page, '#bill-dialog .receipt', 'data-bill');
+  check(/^[0-9]+$/.test(billId || ''), `the receipt names its bill: ${billId}`);
 
   // 7b. Print receipt: the button opens the server's HTML receipt of this bill in a window of
   //     its own (the session cookie goes along): the store, the number, the total, the change,
@@ -545,6 +547,57 @@ try {
   log('the day report shows net', net, 'and', range && range[0]);
   await click(page, '#report-dialog [data-close]');
   await sleep(300);
+
+  // 7d. A refund from the page: the bill found by its number, one unit of line 2 given back
+  //     (its whole total: it sold one), a reason required; found again, the line has none left.
+  const findRefund = async () => {
+    await fill(page, '#refund-bill', billId);
+    await click(page, '#refund-find button[type=submit]');
+    await page.waitForSelector('#refund-dialog tr[data-line="2"] input.qty');
+  };
+  await click(page, '#open-refund');
+  await page.waitForSelector('#refund-dialog[open]');
+  await findRefund();
+  const line2 = Number((await rest('GET', `/api/v1/bills/${billId}`, creds.cashier)).body.lines.find((l) => l.line === 2).line_total_minor);
+  await fill(page, '#refund-dialog tr[data-line="2"] input.qty', '1');
+  await click(page, '#refund-submit');
+  await sleep(300); // no reason yet: the form refuses
+  check(await count(page, '#refund-dialog .refund-done') === 0, 'a refund without a reason is not sent');
+  check((await rest('GET', `/api/v1/bills/${billId}/refunds`, creds.cashier)).body.length === 0, 'nothing was refunded');
+  await fill(page, '#refund-reason', 'Damaged');
+  await snap(page, 'refund');
+  await click(page, '#refund-submit');
+  await page.waitForSelector('#refund-dialog .refund-done[data-amount]');
+  const back = Number(await attr(page, '#refund-dialog .refund-done', 'data-amount'));
+  check(back === line2, `the refund gives back line 2's ${line2}: ${back}`);
+  const refunds = await rest('GET', `/api/v1/bills/${billId}/refunds`, creds.cashier);
+  check(refunds.status === 200 && refunds.body.length === 1 && refunds.body[0].amount_minor === line2,
+    `the server recorded one refund of ${line2}: ${refunds.text}`);
+  await findRefund();
+  check(await count(page, '#refund-dialog tr[data-line="2"] input.qty[disabled]') === 1, 'line 2 has nothing left to refund');
+  check((await text(page, '#refund-body')).includes(`receipt ${refunds.body[0].receipt_number}`), 'the earlier refund is listed');
+  log('refunded line 2 of bill', billId, 'from the page:', back);
+  await click(page, '#refund-dialog [data-close]');
+  await sleep(300);
+
+  // 7e. A trolley left in an aisle with an open bill: the cashier returns it from its bill.
+  {
+    const scan = await rest('POST', '/api/v1/trolleys/15/bill/scans', creds.scanners['15'],
+      { scan_id: `browser-${which}-15-0`, code: plain[0].gtin, quantity: 1 });
+    check(scan.status === 201, `scan on trolley 15: ${scan.status} ${scan.text}`);
+    await click(page, '#map g.trolley[data-number="15"]');
+    await page.waitForSelector('#bill-dialog[open] #bill-actions [data-action="return"]');
+    await click(page, '#bill-dialog [data-action="return"]');
+    await page.waitForSelector('#confirm-dialog[open]');
+    check((await text(page, '#confirm-body')).includes('abandoned'), 'the confirmation says the bill is closed as abandoned');
+    await click(page, '#confirm-ok');
+    await gone(page, '#confirm-dialog', 15_000);
+    const t15 = await rest('GET', '/api/v1/trolleys/15', creds.cashier);
+    check(t15.status === 200 && ['released', 'returning', 'parked'].includes(t15.body.phase), `trolley 15 goes back to the bay: ${t15.text}`);
+    log('returned trolley 15 to the bay from the page:', t15.body.phase);
+    await click(page, '#bill-dialog [data-close]');
+    await sleep(300);
+  }
   await snap(page, 'dashboard');
 
   // 8. A server restart: both pages say they are offline, then come back by themselves.
