@@ -598,6 +598,25 @@ try {
     await click(page, '#bill-dialog [data-close]');
     await sleep(300);
   }
+
+  // 7f. A checkout pressed by mistake: cancelled from the page while the trolley drives to
+  //     its queue; its bill opens again.
+  {
+    await scanAndCheckout(16, [[plain[1], 1]]);
+    await click(page, '#map g.trolley[data-number="16"]');
+    await page.waitForSelector('#bill-dialog[open] #bill-actions [data-action="cancel-checkout"]');
+    await click(page, '#bill-dialog [data-action="cancel-checkout"]');
+    await page.waitForSelector('#confirm-dialog[open]');
+    await click(page, '#confirm-ok');
+    await gone(page, '#confirm-dialog', 15_000);
+    const t16 = await rest('GET', '/api/v1/trolleys/16', creds.cashier);
+    const b16 = await rest('GET', '/api/v1/trolleys/16/bill', creds.cashier);
+    check(t16.body.phase === 'shopping' && b16.body.state === 'open',
+      `trolley 16 shops again with its bill open: ${t16.text} ${b16.text}`);
+    log('cancelled the checkout of trolley 16 from the page');
+    await click(page, '#bill-dialog [data-close]');
+    await sleep(300);
+  }
   await snap(page, 'dashboard');
 
   // 8. A server restart: both pages say they are offline, then come back by themselves.
