@@ -1,5 +1,7 @@
-//! Who did something: a cashier by username, a device by id and role, or the demo's simulated
-//! cashier. Recorded with the act (a payment's `paid` log entry) and shown on the receipt.
+//! Who did something: a cashier by username, a device by id and role, the demo's simulated
+//! cashier or shoppers, or the store system itself (a trolley arriving at its till, a restart
+//! finishing what a crash cut off). Recorded with every bill event (`bill_event.actor`), till
+//! open and close (`till_event`) and map version (`store_map.actor`), and shown on the receipt.
 //!
 //! Owns: [`Actor`], its JSON and its one-line text. Pure: the HTTP layer makes it from the
 //! authenticated caller; nothing here knows tokens or sessions.
@@ -9,7 +11,8 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 /// Who did it. JSON: tagged by `kind`: `{"kind":"cashier","username":"anna"}`,
-/// `{"kind":"device","device_id":3,"role":"admin"}`, `{"kind":"simulated"}`.
+/// `{"kind":"device","device_id":3,"role":"admin"}`, `{"kind":"simulated"}`,
+/// `{"kind":"simulated_shopper"}`, `{"kind":"system"}`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Actor {
@@ -27,6 +30,11 @@ pub enum Actor {
     },
     /// The demo's simulated cashier (`TILLWAY_SIM_CASHIER`).
     Simulated,
+    /// The demo's simulated shoppers' scanners (`TILLWAY_SIM_SHOPPERS`).
+    SimulatedShopper,
+    /// The store system on its own: a trolley arriving at its till, a restart reconciling
+    /// what a crash cut off. Never a person's act.
+    System,
 }
 
 impl Actor {
@@ -38,12 +46,14 @@ impl Actor {
 }
 
 impl fmt::Display for Actor {
-    /// `anna`, `admin device 3`, `simulated cashier`.
+    /// `anna`, `admin device 3`, `simulated cashier`, `simulated shopper`, `system`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Actor::Cashier { username } => f.write_str(username),
             Actor::Device { device_id, role } => write!(f, "{role} device {device_id}"),
             Actor::Simulated => f.write_str("simulated cashier"),
+            Actor::SimulatedShopper => f.write_str("simulated shopper"),
+            Actor::System => f.write_str("system"),
         }
     }
 }
@@ -68,5 +78,10 @@ mod tests {
         assert_eq!(c.to_string(), "anna");
         assert_eq!(a.to_string(), "admin device 3");
         assert_eq!(Actor::Simulated.to_string(), "simulated cashier");
+        assert_eq!(
+            serde_json::to_value(Actor::System).unwrap(),
+            serde_json::json!({"kind": "system"})
+        );
+        assert_eq!(Actor::SimulatedShopper.to_string(), "simulated shopper");
     }
 }

@@ -26,6 +26,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::bill::LineView;
+/// What the cashier checked: defined with the bill whose log keeps it (`domain::bill`), named
+/// here too, where the audit that asks for it lives.
+pub use super::bill::{AgeOutcome, AuditCheck, CountOutcome};
 use super::gtin::Gtin;
 use super::money::Minor;
 

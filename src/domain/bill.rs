@@ -8,11 +8,13 @@
 //! ```text
 //! open ──Submit──▶ submitted ──AtTill──▶ at_till ──Paid──▶ paid
 //!   ▲ │               │  ▲                  │
-//!   │ │ ◀─Reopen──────┤  └──CashierVoid─────┘ (CashierVoid also in submitted)
-//!   │ │ ◀─CancelCheckout┘
+//!   │ │ ◀─Reopen──────┤  └──CashierVoid─────┘ (CashierVoid, CashierScan, AuditConfirm:
+//!   │ │ ◀─CancelCheckout┘                      submitted and at_till, state unchanged)
 //!   │ └──Abandon──▶ abandoned
 //! ```
-//! Scans and customer voids only while `open`. Anything else is a [`BillError`] whose
+//! Scans and customer voids only while `open`; what the cashier adds at the till
+//! (`CashierScan`: an item the customer brings to the till) and what the cashier checked
+//! (`AuditConfirm`) only while `submitted` or `at_till`, as a cashier void. Anything else is a [`BillError`] whose
 //! [`BillError::kind`] is [`BillErrorKind::Conflict`] (HTTP 409). `Submit` on a submitted bill,
 //! `AtTill` on a bill at the till, `CancelCheckout` on an open bill and `Abandon` on an abandoned
 //! one are harmless repeats (reported as duplicates).
@@ -22,8 +24,17 @@
 //! trolley was left in the store and sent back to the bay): final like `paid`, kept in the log,
 //! never paid and never a sale (no payment, no receipt).
 //!
+//! # Age check
+//! A bill with an age-limited line is payable only once an `AuditConfirm` age check says `ok`
+//! for an age limit at least the bill's highest ([`Bill::age_gate`], which the payment path
+//! asks when the audit rules check ages). A `refused` check is final for the bill: the
+//! age-limited lines must be voided (then the gate is open, having nothing to guard), and a
+//! later `ok` is refused. An `ok` needs an ID seen. A later confirmation replaces an earlier
+//! one of the same kind (an `ok` may become `refused`, not the other way); the same one again
+//! is a harmless repeat.
+//!
 //! # Idempotency
-//! Every scan and void carries a scanner-made `scan_id`. The same `scan_id` with the same
+//! Every scan and void (customer or cashier) carries a scanner-made `scan_id`. The same `scan_id` with the same
 //! request (same code, same quantity) is a duplicate: [`Bill::apply`] returns the outcome it
 //! gave the first time with `duplicate: true` and changes nothing — so a handler must not append
 //! a duplicate to the log. The same `scan_id` with a different request is
@@ -218,6 +229,56 @@ pub enum BillError {
     /// A sum left `i64` (cannot happen within the limits; kept so it is never a panic).
     #[error("amount out of range")]
     Overflow,
+    /// Payment of a bill with an age-limited line before an `ok` age check.
+    #[error(
+        "the bill has items sold from {min_age}: the cashier must check the customer's ID and confirm it (POST /api/v1/trolleys/{{n}}/audit/confirm with check age_check, outcome ok) before payment"
+    )]
+    AgeCheckNeeded {
+        /// The bill's highest age limit \[years\].
+        min_age: u8,
+    },
+    /// Payment of a bill whose age check was refused while age-limited lines remain.
+    #[error(
+        "the age check was refused: void the age-limited line(s) {} (cashier voids) before payment",
+        join(lines)
+    )]
+    AgeCheckRefused {
+        /// The age-limited lines still on the bill.
+        lines: Vec<u32>,
+    },
+    /// An age check confirmed on a bill with no age-limited line.
+    #[error("no item on the bill has an age limit: there is no age to check")]
+    NoAgeLimit,
+    /// An age check confirmed for another age limit than the bill's highest (it changed).
+    #[error("the bill's highest age limit is {now}, not {checked}: check again")]
+    AgeLimitChanged {
+        /// The limit the confirmation was for \[years\].
+        checked: u8,
+        /// The bill's highest now \[years\].
+        now: u8,
+    },
+    /// An `ok` age check without an ID seen.
+    #[error("an age check can be ok only when an ID was seen (id_seen: true)")]
+    IdNotSeen,
+    /// An `ok` age check after a refused one.
+    #[error("the age check was already refused for this bill: void the age-limited lines instead")]
+    AgeCheckFinal,
+    /// More items counted than the bill has, or none.
+    #[error("items_counted must be 1 to the bill's {items} items, not {counted}")]
+    ItemsCounted {
+        /// Items counted.
+        counted: u32,
+        /// Items on the bill.
+        items: u32,
+    },
+}
+
+fn join(lines: &[u32]) -> String {
+    lines
+        .iter()
+        .map(u32::to_string)
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 impl From<Overflow> for BillError {
@@ -248,11 +309,27 @@ impl BillError {
             | WrongAmount { .. }
             | LineQuantity
             | TooManyLines
-            | TooManyEvents => BillErrorKind::Conflict,
-            Quantity(_) | NeedsWeight | LabelMismatch | NeedsLabel | LabelQuantity | Weight(_)
-            | Price | Inactive | Reason | BadScanId | BadPayment | ShortTender | Overflow => {
-                BillErrorKind::Invalid
-            }
+            | TooManyEvents
+            | AgeCheckNeeded { .. }
+            | AgeCheckRefused { .. }
+            | NoAgeLimit
+            | AgeLimitChanged { .. }
+            | AgeCheckFinal => BillErrorKind::Conflict,
+            Quantity(_)
+            | NeedsWeight
+            | LabelMismatch
+            | NeedsLabel
+            | LabelQuantity
+            | Weight(_)
+            | Price
+            | Inactive
+            | Reason
+            | BadScanId
+            | BadPayment
+            | ShortTender
+            | Overflow
+            | IdNotSeen
+            | ItemsCounted { .. } => BillErrorKind::Invalid,
         }
     }
 }
@@ -468,9 +545,59 @@ impl Void {
     }
 }
 
+/// How an age check ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AgeOutcome {
+    /// Old enough: the age-limited items may be sold.
+    Ok,
+    /// Not old enough, or no ID: the age-limited items must be voided before payment.
+    Refused,
+}
+
+/// How an item count ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CountOutcome {
+    /// The items counted match the bill.
+    Ok,
+    /// They did not: the cashier corrected the bill (cashier scans and voids).
+    Mismatch,
+}
+
+/// What the cashier checked at the till (`POST /api/v1/trolleys/{n}/audit/confirm`), as the
+/// bill's log keeps it. JSON tagged by `check`:
+/// `{"check":"age_check","min_age":18,"id_seen":true,"outcome":"ok"}`,
+/// `{"check":"partial","items_counted":3,"outcome":"ok"}`.
+///
+/// An `age_check` decision that asks for items besides is confirmed twice: the age check, and
+/// a `partial` for the count. Deliberately absent: the kind of document and the birth date (data protection: the till
+/// needs to know that an ID was seen and what the cashier decided, not whose it was).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(tag = "check", rename_all = "snake_case")]
+pub enum AuditCheck {
+    /// The customer's age, for the bill's highest age limit.
+    AgeCheck {
+        /// The age limit checked (the bill's highest when confirmed) \[years\].
+        min_age: u8,
+        /// Whether the cashier saw an ID (an `ok` needs one).
+        id_seen: bool,
+        /// What the cashier decided.
+        outcome: AgeOutcome,
+    },
+    /// A count of items against the bill.
+    Partial {
+        /// Items counted [–].
+        items_counted: u32,
+        /// Whether they matched.
+        outcome: CountOutcome,
+    },
+}
+
 /// One entry of a bill's append-only log. JSON: internally tagged by `type`
-/// (`scan`, `void`, `submit`, `cancel_checkout`, `reopen`, `cashier_void`, `at_till`, `paid`,
-/// `abandon`).
+/// (`scan`, `void`, `submit`, `cancel_checkout`, `reopen`, `cashier_void`, `cashier_scan`,
+/// `audit_confirm`, `at_till`, `paid`, `abandon`). Who did it is kept beside the entry
+/// (`bill_event.actor`), not in it (a payment's `actor` is the exception, from before).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum BillEvent {
@@ -501,6 +628,11 @@ pub enum BillEvent {
         /// Why (1–500 characters).
         reason: String,
     },
+    /// A cashier added an item the customer brought to the till (`submitted` or `at_till`;
+    /// the state stays). Merges into lines like a scan.
+    CashierScan(Scan),
+    /// What the cashier checked before payment (`submitted` or `at_till`; the state stays).
+    AuditConfirm(AuditCheck),
     /// The trolley entered the till: `submitted` → `at_till`.
     AtTill,
     /// Paid in full: `at_till` → `paid`.
@@ -582,8 +714,28 @@ pub struct BillNote {
     pub reason: String,
 }
 
+/// The latest age check confirmed on a bill.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct AgeCheckView {
+    /// The age limit it was for \[years\].
+    pub min_age: u8,
+    /// Whether an ID was seen.
+    pub id_seen: bool,
+    /// What the cashier decided.
+    pub outcome: AgeOutcome,
+}
+
+/// The latest item count confirmed on a bill.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CountCheckView {
+    /// Items counted [–].
+    pub items_counted: u32,
+    /// Whether they matched the bill.
+    pub outcome: CountOutcome,
+}
+
 /// The bill as JSON: `{"state","currency","lines","total_minor","vat","item_count","min_age"?,
-/// "notes","payment"?}`.
+/// "notes","payment"?,"age_check"?,"count_check"?}`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct BillView {
     /// The bill's phase.
@@ -606,6 +758,12 @@ pub struct BillView {
     /// The payment, once paid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub payment: Option<Payment>,
+    /// The latest age check the cashier confirmed, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub age_check: Option<AgeCheckView>,
+    /// The latest item count the cashier confirmed, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub count_check: Option<CountCheckView>,
 }
 
 /// A payment taken at the till.
@@ -764,6 +922,7 @@ enum Request {
     Scan { code: Gtin, quantity: Option<u32> },
     Void { code: Gtin },
     CashierVoid { line: u32 },
+    CashierScan { code: Gtin, quantity: Option<u32> },
 }
 
 /// A bill: the fold of its log. Build with [`Bill::new`] and [`Bill::apply`], or
@@ -778,6 +937,15 @@ pub struct Bill {
     events: usize,
     notes: Vec<BillNote>,
     payment: Option<Payment>,
+    age_check: Option<AgeCheckView>,
+    count_check: Option<CountCheckView>,
+}
+
+fn quantity_of(s: &Scan) -> Option<u32> {
+    match s.amount {
+        Amount::Quantity(q) => Some(q),
+        _ => None,
+    }
 }
 
 impl Bill {
@@ -792,7 +960,27 @@ impl Bill {
             events: 0,
             notes: Vec::new(),
             payment: None,
+            age_check: None,
+            count_check: None,
         }
+    }
+
+    /// The bill's highest age limit now \[years\], if any line has one.
+    pub fn min_age(&self) -> Option<u8> {
+        self.lines.iter().filter_map(|l| l.product.min_age).max()
+    }
+
+    /// Whether the bill may be paid as far as ages go (see the module docs): `Ok` without an
+    /// age-limited line or after an `ok` check for the bill's highest limit;
+    /// [`BillError::AgeCheckRefused`] (naming the lines to void) after a refused one;
+    /// [`BillError::AgeCheckNeeded`] otherwise.
+    pub fn age_gate(&self) -> Result<(), BillError> {
+        let lines: Vec<(u32, Option<u8>)> = self
+            .lines
+            .iter()
+            .map(|l| (l.no, l.product.min_age))
+            .collect();
+        age_gate(&lines, self.age_check)
     }
 
     /// Replays a log. Every entry must apply (duplicates are skipped, as [`Bill::apply`] would).
@@ -852,10 +1040,14 @@ impl Bill {
                 &s.scan_id,
                 Request::Scan {
                     code: s.code,
-                    quantity: match s.amount {
-                        Amount::Quantity(q) => Some(q),
-                        _ => None,
-                    },
+                    quantity: quantity_of(s),
+                },
+            )),
+            BillEvent::CashierScan(s) => Some((
+                &s.scan_id,
+                Request::CashierScan {
+                    code: s.code,
+                    quantity: quantity_of(s),
                 },
             )),
             BillEvent::Void(v) => Some((&v.scan_id, Request::Void { code: v.code })),
@@ -960,6 +1152,12 @@ impl Bill {
                 Ok((Some(*line), false))
             }
             (BillEvent::CashierVoid { .. }, st) => refuse(st, "void a line"),
+            (BillEvent::CashierScan(s), Submitted | AtTill) => {
+                self.scan(s).map(|no| (Some(no), false))
+            }
+            (BillEvent::CashierScan(_), st) => refuse(st, "add an item at the till"),
+            (BillEvent::AuditConfirm(c), Submitted | AtTill) => self.confirm(c),
+            (BillEvent::AuditConfirm(_), st) => refuse(st, "confirm an audit"),
             (BillEvent::AtTill, Submitted) => {
                 self.state = AtTill;
                 Ok((None, false))
@@ -1018,6 +1216,67 @@ impl Bill {
             }
             (BillEvent::Paid { .. }, st) => refuse(st, "take payment"),
         }
+    }
+
+    /// Records a confirmation (the state stays); `Ok((None, true))` for the same one again.
+    fn confirm(&mut self, c: &AuditCheck) -> Result<(Option<u32>, bool), BillError> {
+        match *c {
+            AuditCheck::AgeCheck {
+                min_age,
+                id_seen,
+                outcome,
+            } => {
+                let now = self.min_age().ok_or(BillError::NoAgeLimit)?;
+                if min_age != now {
+                    return Err(BillError::AgeLimitChanged {
+                        checked: min_age,
+                        now,
+                    });
+                }
+                if outcome == AgeOutcome::Ok && !id_seen {
+                    return Err(BillError::IdNotSeen);
+                }
+                let view = AgeCheckView {
+                    min_age,
+                    id_seen,
+                    outcome,
+                };
+                match self.age_check {
+                    Some(prev) if prev == view => return Ok((None, true)),
+                    Some(prev)
+                        if prev.outcome == AgeOutcome::Refused && outcome == AgeOutcome::Ok =>
+                    {
+                        return Err(BillError::AgeCheckFinal);
+                    }
+                    _ => {}
+                }
+                self.age_check = Some(view);
+                Ok((None, false))
+            }
+            AuditCheck::Partial {
+                items_counted,
+                outcome,
+            } => {
+                self.check_count(items_counted)?;
+                let view = CountCheckView {
+                    items_counted,
+                    outcome,
+                };
+                if self.count_check == Some(view) {
+                    return Ok((None, true));
+                }
+                self.count_check = Some(view);
+                Ok((None, false))
+            }
+        }
+    }
+
+    fn check_count(&self, counted: u32) -> Result<(), BillError> {
+        let items = self.item_count();
+        if counted == 0 || counted > items {
+            return Err(BillError::ItemsCounted { counted, items });
+        }
+        Ok(())
     }
 
     fn scan(&mut self, s: &Scan) -> Result<u32, BillError> {
@@ -1131,7 +1390,36 @@ impl Bill {
             vat,
             notes: self.notes.clone(),
             payment: self.payment.clone(),
+            age_check: self.age_check,
+            count_check: self.count_check,
         })
+    }
+}
+
+impl BillView {
+    /// [`Bill::age_gate`] of the bill this view shows.
+    pub fn age_gate(&self) -> Result<(), BillError> {
+        let lines: Vec<(u32, Option<u8>)> =
+            self.lines.iter().map(|l| (l.line, l.min_age)).collect();
+        age_gate(&lines, self.age_check)
+    }
+}
+
+/// The age gate over `(line number, age limit)` of each line and the latest age check.
+fn age_gate(lines: &[(u32, Option<u8>)], check: Option<AgeCheckView>) -> Result<(), BillError> {
+    let Some(min_age) = lines.iter().filter_map(|l| l.1).max() else {
+        return Ok(());
+    };
+    match check {
+        Some(c) if c.outcome == AgeOutcome::Refused => Err(BillError::AgeCheckRefused {
+            lines: lines
+                .iter()
+                .filter(|l| l.1.is_some())
+                .map(|l| l.0)
+                .collect(),
+        }),
+        Some(c) if c.min_age >= min_age => Ok(()),
+        _ => Err(BillError::AgeCheckNeeded { min_age }),
     }
 }
 
@@ -1503,6 +1791,231 @@ mod tests {
         assert_eq!(json, r#"[{"type":"cancel_checkout"},{"type":"abandon"}]"#);
     }
 
+    fn age_check(min_age: u8, id_seen: bool, outcome: AgeOutcome) -> BillEvent {
+        BillEvent::AuditConfirm(AuditCheck::AgeCheck {
+            min_age,
+            id_seen,
+            outcome,
+        })
+    }
+
+    fn cashier_scan_of(sid: &str, p: &Product, q: Option<u32>) -> BillEvent {
+        let BillEvent::Scan(s) = scan_of(sid, p, q) else {
+            unreachable!("scan_of makes scans")
+        };
+        BillEvent::CashierScan(s)
+    }
+
+    #[test]
+    fn issue_13_a_cashier_scan_adds_at_the_till_only_and_is_idempotent() {
+        let mut b = Bill::new(Currency::EUR);
+        b.apply(&scan_of("a", &water(), None)).unwrap();
+        assert_eq!(
+            b.apply(&cashier_scan_of("c1", &water(), Some(2)))
+                .unwrap_err()
+                .to_string(),
+            "the bill is open: cannot add an item at the till"
+        );
+        b.apply(&BillEvent::Submit).unwrap();
+        let first = b.apply(&cashier_scan_of("c1", &water(), Some(2))).unwrap();
+        assert!(!first.duplicate);
+        assert_eq!(first.outcome.state, BillState::Submitted);
+        // Merged into the customer's line of the same product.
+        assert_eq!(first.outcome.line.as_ref().unwrap().quantity, Some(3));
+        let again = b.apply(&cashier_scan_of("c1", &water(), Some(2))).unwrap();
+        assert!(again.duplicate);
+        assert_eq!(again.outcome, first.outcome);
+        // The same id as a customer scan, or for another quantity, is a reuse.
+        assert_eq!(
+            b.apply(&cashier_scan_of("a", &water(), None)),
+            Err(BillError::ScanIdReused(id("a")))
+        );
+        assert_eq!(
+            b.apply(&cashier_scan_of("c1", &water(), Some(1))),
+            Err(BillError::ScanIdReused(id("c1")))
+        );
+        b.apply(&BillEvent::AtTill).unwrap();
+        b.apply(&cashier_scan_of("c2", &wine(), None)).unwrap();
+        assert_eq!(b.min_age(), Some(18));
+        assert_eq!(b.total().unwrap(), Minor(3 * 49 + 899));
+        let json = serde_json::to_value(cashier_scan_of("c3", &water(), None)).unwrap();
+        assert_eq!(json["type"], "cashier_scan");
+    }
+
+    #[test]
+    fn issue_13_an_age_limited_bill_is_payable_only_after_an_ok_age_check() {
+        let mut b = Bill::new(Currency::EUR);
+        b.apply(&scan_of("a", &water(), None)).unwrap();
+        assert_eq!(b.age_gate(), Ok(()));
+        b.apply(&scan_of("w", &wine(), None)).unwrap();
+        assert_eq!(
+            b.apply(&age_check(18, true, AgeOutcome::Ok)).unwrap_err(),
+            BillError::Transition {
+                state: BillState::Open,
+                action: "confirm an audit"
+            }
+        );
+        b.apply(&BillEvent::Submit).unwrap();
+        assert_eq!(b.age_gate(), Err(BillError::AgeCheckNeeded { min_age: 18 }));
+        assert_eq!(
+            b.apply(&age_check(18, false, AgeOutcome::Ok)),
+            Err(BillError::IdNotSeen)
+        );
+        assert_eq!(
+            b.apply(&age_check(16, true, AgeOutcome::Ok)),
+            Err(BillError::AgeLimitChanged {
+                checked: 16,
+                now: 18
+            })
+        );
+        assert!(
+            !b.apply(&age_check(18, true, AgeOutcome::Ok))
+                .unwrap()
+                .duplicate
+        );
+        assert!(
+            b.apply(&age_check(18, true, AgeOutcome::Ok))
+                .unwrap()
+                .duplicate
+        );
+        assert_eq!(b.age_gate(), Ok(()));
+        assert_eq!(b.state(), BillState::Submitted);
+        let v = b.view().unwrap();
+        assert_eq!(
+            v.age_check,
+            Some(AgeCheckView {
+                min_age: 18,
+                id_seen: true,
+                outcome: AgeOutcome::Ok
+            })
+        );
+        b.apply(&BillEvent::AtTill).unwrap();
+        let total = b.total().unwrap();
+        b.apply(&BillEvent::Paid {
+            payment_id: "p".into(),
+            amount_minor: total,
+            method: "card".into(),
+            till: None,
+            tendered_minor: None,
+            actor: None,
+        })
+        .unwrap();
+    }
+
+    #[test]
+    fn issue_13_a_refused_age_check_needs_the_lines_voided_and_stays_refused() {
+        let mut b = Bill::new(Currency::EUR);
+        b.apply(&scan_of("w", &wine(), Some(2))).unwrap();
+        b.apply(&scan_of("a", &water(), None)).unwrap();
+        b.apply(&BillEvent::Submit).unwrap();
+        b.apply(&age_check(18, false, AgeOutcome::Refused)).unwrap();
+        let wine_line = b.view().unwrap().lines[0].line;
+        let refused = b.age_gate().unwrap_err();
+        assert_eq!(
+            refused,
+            BillError::AgeCheckRefused {
+                lines: vec![wine_line]
+            }
+        );
+        assert_eq!(
+            refused.to_string(),
+            "the age check was refused: void the age-limited line(s) 1 (cashier voids) before payment"
+        );
+        assert_eq!(
+            b.apply(&age_check(18, true, AgeOutcome::Ok)),
+            Err(BillError::AgeCheckFinal)
+        );
+        let void = |sid: &str| BillEvent::CashierVoid {
+            scan_id: id(sid),
+            line: wine_line,
+            reason: "customer under 18".into(),
+        };
+        b.apply(&void("v1")).unwrap();
+        assert!(b.age_gate().is_err(), "one bottle is still on the bill");
+        b.apply(&void("v2")).unwrap();
+        assert_eq!(b.min_age(), None);
+        assert_eq!(b.age_gate(), Ok(()));
+        // Nothing left to check: a confirmation now is refused.
+        assert_eq!(
+            b.apply(&age_check(18, true, AgeOutcome::Ok)),
+            Err(BillError::NoAgeLimit)
+        );
+    }
+
+    #[test]
+    fn issue_13_voiding_the_age_limited_lines_clears_the_gate_and_a_higher_limit_needs_a_new_check()
+    {
+        let mut b = Bill::new(Currency::EUR);
+        let mut beer = wine();
+        beer.gtin = Gtin::with_check_digit(&[4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 3]).unwrap();
+        beer.min_age = Some(16);
+        b.apply(&scan_of("b", &beer, None)).unwrap();
+        b.apply(&BillEvent::Submit).unwrap();
+        assert_eq!(b.age_gate(), Err(BillError::AgeCheckNeeded { min_age: 16 }));
+        b.apply(&BillEvent::CashierVoid {
+            scan_id: id("v"),
+            line: 1,
+            reason: "no ID".into(),
+        })
+        .unwrap();
+        assert_eq!(b.age_gate(), Ok(()));
+        b.apply(&cashier_scan_of("c", &beer, None)).unwrap();
+        b.apply(&age_check(16, true, AgeOutcome::Ok)).unwrap();
+        assert_eq!(b.age_gate(), Ok(()));
+        // The customer brings wine to the till: 18 now, checked for 16.
+        b.apply(&cashier_scan_of("c2", &wine(), None)).unwrap();
+        assert_eq!(b.age_gate(), Err(BillError::AgeCheckNeeded { min_age: 18 }));
+        b.apply(&age_check(18, true, AgeOutcome::Ok)).unwrap();
+        assert_eq!(b.age_gate(), Ok(()));
+    }
+
+    #[test]
+    fn issue_13_an_item_count_is_recorded_within_the_bill() {
+        let mut b = Bill::new(Currency::EUR);
+        b.apply(&scan_of("a", &water(), Some(3))).unwrap();
+        b.apply(&BillEvent::Submit).unwrap();
+        let count = |n, outcome| {
+            BillEvent::AuditConfirm(AuditCheck::Partial {
+                items_counted: n,
+                outcome,
+            })
+        };
+        assert_eq!(
+            b.apply(&count(4, CountOutcome::Ok)),
+            Err(BillError::ItemsCounted {
+                counted: 4,
+                items: 3
+            })
+        );
+        assert_eq!(
+            b.apply(&count(0, CountOutcome::Ok)).unwrap_err().kind(),
+            BillErrorKind::Invalid
+        );
+        b.apply(&count(3, CountOutcome::Mismatch)).unwrap();
+        assert!(
+            b.apply(&count(3, CountOutcome::Mismatch))
+                .unwrap()
+                .duplicate
+        );
+        b.apply(&count(2, CountOutcome::Ok)).unwrap();
+        assert_eq!(
+            b.view().unwrap().count_check,
+            Some(CountCheckView {
+                items_counted: 2,
+                outcome: CountOutcome::Ok
+            })
+        );
+        assert_eq!(
+            serde_json::to_value(count(2, CountOutcome::Ok)).unwrap(),
+            serde_json::json!({"type": "audit_confirm", "check": "partial", "items_counted": 2, "outcome": "ok"})
+        );
+        let back: BillEvent = serde_json::from_value(
+            serde_json::to_value(age_check(18, true, AgeOutcome::Refused)).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(back, age_check(18, true, AgeOutcome::Refused));
+    }
+
     #[test]
     fn log_events_serialise_and_replay() {
         let log = vec![
@@ -1581,6 +2094,18 @@ mod tests {
             2 => Just(BillEvent::AtTill),
             2 => (sid, 1u32..6).prop_map(|(s, line)| BillEvent::CashierVoid {
                 scan_id: ScanId::new(s).unwrap(), line, reason: "r".into() }),
+            2 => (sid, 0usize..2, 1u32..=9).prop_map(|(s, which, q)| {
+                let BillEvent::Scan(s) = scan_of(&s, &if which == 0 { water() } else { wine() }, Some(q)) else {
+                    unreachable!("scan_of makes scans")
+                };
+                BillEvent::CashierScan(s)
+            }),
+            2 => (any::<bool>(), any::<bool>()).prop_map(|(seen, ok)| BillEvent::AuditConfirm(
+                AuditCheck::AgeCheck {
+                    min_age: 18,
+                    id_seen: seen,
+                    outcome: if ok { AgeOutcome::Ok } else { AgeOutcome::Refused },
+                })),
             1 => Just(BillEvent::Abandon),
         ]
     }
@@ -1614,6 +2139,17 @@ mod tests {
                     prop_assert!(g.vat_minor.0 >= 0 && g.vat_minor <= g.gross_minor);
                 }
                 prop_assert!(v.lines.iter().all(|l| l.line_total_minor.0 >= 0));
+                // The age gate opens only without an age-limited line or after an ok check
+                // for the highest limit, and a refusal is never followed by an ok.
+                if bill.age_gate().is_ok()
+                    && let Some(age) = v.min_age
+                {
+                    let ok = matches!(v.age_check, Some(c) if c.outcome == AgeOutcome::Ok && c.min_age >= age && c.id_seen);
+                    prop_assert!(ok, "{:?}", v);
+                }
+                if before.view().unwrap().age_check.is_some_and(|c| c.outcome == AgeOutcome::Refused) {
+                    prop_assert_eq!(v.age_check.map(|c| c.outcome), Some(AgeOutcome::Refused));
+                }
             }
             let replayed = Bill::from_log(Currency::EUR, &log).unwrap();
             prop_assert_eq!(&replayed, &bill);

@@ -160,6 +160,12 @@ impl LogEntry {
                 entry.line = Some(*line);
                 entry.reason = Some(reason.clone());
             }
+            BillEvent::CashierScan(s) => {
+                entry.kind = "cashier_scan";
+                entry.scan_id = Some(s.scan_id.to_string());
+                entry.code = Some(s.code.to_string());
+            }
+            BillEvent::AuditConfirm(_) => entry.kind = "audit_confirm",
             BillEvent::AtTill => entry.kind = "at_till",
             BillEvent::Paid { .. } => entry.kind = "paid",
         }

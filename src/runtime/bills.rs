@@ -399,6 +399,8 @@ fn event_kind(e: &BillEvent) -> (&'static str, Option<String>) {
         BillEvent::CashierVoid { scan_id, .. } => {
             ("cashier_void", Some(scan_id.as_str().to_owned()))
         }
+        BillEvent::CashierScan(s) => ("cashier_scan", Some(s.scan_id.as_str().to_owned())),
+        BillEvent::AuditConfirm(_) => ("audit_confirm", None),
         BillEvent::AtTill => ("at_till", None),
         BillEvent::Paid { .. } => ("paid", None),
     }
