@@ -816,8 +816,12 @@ paths:
       summary: The scan and void log of this trolley's current bill.
       description: |
         Every committed entry of the current (unpaid) bill in order: scans with their code,
-        product and amount, customer voids, checkout, cashier voids and reopens with their
-        reason, arrival at the till. No bill since the last payment: `bill_id` null, no entries.
+        product and amount, customer voids, checkout and its cancel, cashier scans, cashier
+        voids and reopens with their reason, audit confirmations with what was checked, arrival
+        at the till. Each entry names its `actor`: the scanner's or trolley's device by id and
+        role, the cashier by username (a password login) or device, `system` for what the store
+        did itself (arrival at the till). No bill since the last payment: `bill_id` null, no
+        entries (the paid bill's payment and its actor: `GET /api/v1/bills/{id}`).
       operationId: getBillLog
       x-roles: [admin, cashier]
       responses:
@@ -863,6 +867,107 @@ paths:
           content:
             application/json:
               schema: { $ref: "#/components/schemas/ScanResult" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/trolleys/{n}/bill/cashier-scans:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [cashier]
+      summary: A cashier adds an item the customer brings to the till.
+      description: |
+        Only while the bill is `submitted` (checked out: the trolley drives to its till or
+        queues) or `at_till` (the trolley is at its till), as a cashier void; on an `open`,
+        `paid` or `abandoned` bill it is 409 (a trolley with nothing scanned has an open bill).
+        The item is looked up and priced as a scan (unknown code 404 or 422 as for scans, a
+        product not on sale 422) and merges into the bill's lines like one; the bill's state
+        stays. It appears in the bill log as `cashier_scan` with the cashier as its actor, and
+        it goes through the audit like any line: an age-limited item asks for an age check
+        (again, when its age limit is higher than the one confirmed) before payment.
+        Idempotent on `scan_id` like a scan, also across a restart: the same request again
+        answers the first answer and adds nothing; a `scan_id` already used on this bill for
+        something else (a customer's scan or void, another code or quantity) is 409.
+      operationId: cashierScan
+      x-roles: [admin, cashier]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [scan_id, code]
+              properties:
+                scan_id: { $ref: "#/components/schemas/ScanId" }
+                code: { type: string, maxLength: 32 }
+                quantity:
+                  type: integer
+                  minimum: 1
+                  maximum: 99
+                  default: 1
+                  description: Units of a piece-priced product; must be 1 for labelled items.
+      responses:
+        "201":
+          description: Added (or the first answer to this `scan_id`).
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/ScanResult" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/trolleys/{n}/audit/confirm:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [cashier]
+      summary: The cashier records what they checked (an age check, an item count).
+      description: |
+        Only while the bill is `submitted` or `at_till` (else 409). Recorded in the bill log as
+        `audit_confirm` with the cashier as its actor, and in the bill (`age_check`,
+        `count_check`).
+
+        `age_check`: whether an ID was seen and the decision; it is for the bill's highest age
+        limit now (`min_age` in the answer). The kind of document and the birth date are
+        neither asked for nor kept. `ok` needs `id_seen: true` (422). A bill without an
+        age-limited line has nothing to check (409). A `refused` check is final for the bill:
+        a later `ok` is 409, and the age-limited lines must be voided (cashier voids) before
+        payment; an `ok` may still become `refused`.
+
+        `partial`: the items counted (1 to the bill's item count, else 422) and whether they
+        matched the bill (`ok`) or not (`mismatch`: correct the bill with cashier scans and
+        voids). An `age_check` decision that asks for `items` besides is confirmed twice.
+
+        Under the default audit rules a bill with `min_age` is paid (`POST
+        /api/v1/tills/{id}/payments`) only after an `ok` age check for at least that age
+        (409 until then). The same confirmation again changes nothing (`already_confirmed`).
+      operationId: confirmAudit
+      x-roles: [admin, cashier]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/AuditConfirmRequest" }
+      responses:
+        "200":
+          description: Recorded (or the same confirmation again).
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/AuditConfirmation" }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
@@ -1195,7 +1300,8 @@ paths:
     post:
       tags: [live]
       summary: Open the till; the back of longer queues may move over to it.
-      description: No body. Opening an open till changes nothing (200, `moved` empty).
+      description: |
+        No body. Opening an open till changes nothing (200, `moved` empty).
       operationId: openTill
       x-roles: [admin, cashier]
       responses:
@@ -1246,8 +1352,13 @@ paths:
         restart) answers the first payment (201) and pays nothing twice; the same id for another
         trolley or till is 409. The amount must equal the bill's total (422); cash with
         `tendered_minor` below the amount is 422, `tendered_minor` on a card payment is 422.
-        The trolley must be at this till (409). The payment is durable before the answer; then
-        the trolley leaves for the pickup bay.
+        The trolley must be at this till (409). A bill with an age-limited line (`min_age`) is
+        409 until the cashier confirmed an `ok` age check for at least that age (`POST
+        /api/v1/trolleys/{n}/audit/confirm`; the detail says so), and after a `refused` one
+        until the age-limited lines are voided (the detail names them); voiding every
+        age-limited line (cashier voids) clears the need. (Off with the audit rule
+        `age_check: false`.) The payment records who took it (`actor`). The payment is durable
+        before the answer; then the trolley leaves for the pickup bay.
       operationId: takePayment
       x-roles: [admin, cashier]
       requestBody:
@@ -2208,6 +2319,25 @@ components:
             amount_minor: { type: integer }
             method: { type: string }
             actor: { $ref: "#/components/schemas/Actor" }
+        age_check:
+          description: |
+            The latest age check the cashier confirmed (`POST /api/v1/trolleys/{n}/audit/confirm`).
+            A bill with `min_age` is paid only after an `ok` one for at least that age.
+          type: object
+          additionalProperties: false
+          required: [min_age, id_seen, outcome]
+          properties:
+            min_age: { type: integer, minimum: 1, maximum: 255, description: "The age limit it was for." }
+            id_seen: { type: boolean }
+            outcome: { enum: [ok, refused] }
+        count_check:
+          description: The latest item count the cashier confirmed.
+          type: object
+          additionalProperties: false
+          required: [items_counted, outcome]
+          properties:
+            items_counted: { type: integer, minimum: 1 }
+            outcome: { enum: [ok, mismatch] }
     Checkout:
       type: object
       additionalProperties: false
@@ -2719,10 +2849,23 @@ components:
           items:
             type: object
             additionalProperties: false
-            required: [seq, type]
+            required: [seq, type, actor]
             properties:
               seq: { type: integer, minimum: 0 }
-              type: { type: string, enum: [scan, void, submit, cancel_checkout, reopen, cashier_void, at_till, paid, abandon] }
+              type: { type: string, enum: [scan, void, submit, cancel_checkout, reopen, cashier_void, cashier_scan, audit_confirm, at_till, paid, abandon] }
+              actor:
+                description: |
+                  Who made the entry: the scanner's device (`{"kind":"device","device_id":7,"role":"scanner"}`),
+                  the cashier by username, the trolley's device for its buttons, `system` for
+                  the arrival at the till. Null on entries written before actors were kept.
+                oneOf:
+                  - $ref: "#/components/schemas/Actor"
+                  - type: "null"
+              check: { enum: [age_check, partial], description: "audit_confirm: what was checked." }
+              min_age: { type: integer, minimum: 1, maximum: 255, description: "audit_confirm age_check: the age limit checked." }
+              id_seen: { type: boolean, description: "audit_confirm age_check: whether an ID was seen." }
+              items_counted: { type: integer, minimum: 1, description: "audit_confirm partial: items counted." }
+              outcome: { enum: [ok, refused, mismatch], description: "audit_confirm: refused (age_check), mismatch (partial)." }
               scan_id: { $ref: "#/components/schemas/ScanId" }
               code: { type: string, description: "The code as read, GTIN-14." }
               name: { type: string }
@@ -2876,7 +3019,11 @@ components:
         change_minor: { type: integer, minimum: 0 }
         bill_id: { type: integer, description: "GET /api/v1/bills/{id} for the receipt." }
     Actor:
-      description: Who did it (`receipt`'s cashier); absent on records made before it was kept.
+      description: |
+        Who did it: a cashier logged in by username, a device token by id and role, the demo's
+        simulated cashier or shoppers, or the system. Recorded with every bill event, payment,
+        refund, till open or close and map version; absent (or null) on records made before it
+        was kept.
       oneOf:
         - type: object
           additionalProperties: false
@@ -2896,6 +3043,65 @@ components:
           required: [kind]
           properties:
             kind: { const: simulated, description: "The demo's simulated cashier." }
+        - type: object
+          additionalProperties: false
+          required: [kind]
+          properties:
+            kind: { const: simulated_shopper, description: "The demo's simulated shoppers' scanners." }
+        - type: object
+          additionalProperties: false
+          required: [kind]
+          properties:
+            kind:
+              const: system
+              description: |
+                The store system on its own, never a person: a trolley arriving at its till
+                (`at_till`), a restart finishing what a crash cut off, the seeded demo map.
+    AuditConfirmRequest:
+      description: What the cashier checked, tagged by `check`.
+      oneOf:
+        - type: object
+          additionalProperties: false
+          required: [check, id_seen, outcome]
+          properties:
+            check: { const: age_check }
+            id_seen: { type: boolean, description: "An ID was seen (`ok` needs one)." }
+            outcome: { enum: [ok, refused] }
+        - type: object
+          additionalProperties: false
+          required: [check, items_counted, outcome]
+          properties:
+            check: { const: partial }
+            items_counted: { type: integer, minimum: 1, maximum: 4294967295 }
+            outcome: { enum: [ok, mismatch] }
+    AuditConfirmation:
+      type: object
+      additionalProperties: false
+      required: [trolley, bill_id, check, already_confirmed, payable]
+      properties:
+        trolley: { type: integer }
+        bill_id: { type: [integer, "null"] }
+        check:
+          description: What was recorded; an age check with the age limit it was for.
+          oneOf:
+            - type: object
+              additionalProperties: false
+              required: [check, min_age, id_seen, outcome]
+              properties:
+                check: { const: age_check }
+                min_age: { type: integer, minimum: 1, maximum: 255 }
+                id_seen: { type: boolean }
+                outcome: { enum: [ok, refused] }
+            - type: object
+              additionalProperties: false
+              required: [check, items_counted, outcome]
+              properties:
+                check: { const: partial }
+                items_counted: { type: integer, minimum: 1 }
+                outcome: { enum: [ok, mismatch] }
+        already_confirmed: { type: boolean, description: "The same confirmation was recorded before; nothing changed." }
+        payable: { type: boolean, description: "Whether the age check lets the bill be paid now." }
+        payment_refused: { type: string, description: "Why not: the payment's 409 detail." }
     # --- Refunds (issue 13).
     RefundRequest:
       type: object

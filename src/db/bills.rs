@@ -31,6 +31,8 @@ pub struct EventRow {
     pub payment_id: Option<String>,
     /// `domain::bill::BillEvent` as JSON.
     pub event: String,
+    /// Who did it: `domain::actor::Actor` as JSON (migration 0008).
+    pub actor: Option<String>,
 }
 
 /// A change to a bill header within a batch.
@@ -64,11 +66,13 @@ const CURRENT: &str = "select id, trolley, currency from bill \
 const OPEN_SINCE: &str = "select b.trolley, max(e.created_ms) from bill b \
      join bill_event e on e.bill_id = b.id where b.state = 'open' group by b.trolley";
 const EVENTS: &str = "select event from bill_event where bill_id = $1 order by seq";
+const EVENTS_WITH_ACTORS: &str =
+    "select event, actor from bill_event where bill_id = $1 order by seq";
 const INSERT_BILL: &str = "insert into bill (id, trolley, state, currency, opened_ms, updated_ms) \
      values ($1, $2, $3, $4, $5, $5)";
 const UPDATE_STATE: &str = "update bill set state = $2, updated_ms = $3 where id = $1";
 
-/// Rows per multi-row event insert (7 binds each).
+/// Rows per multi-row event insert (8 binds each: 3200 per statement, within SQLite's 32766).
 const CHUNK: usize = 400;
 
 /// The highest bill id so far (0 when none).
@@ -112,6 +116,26 @@ pub async fn current(db: &Db, trolley: i64) -> Result<Option<(BillRow, Vec<Strin
     with_events(db, row).await.map(Some)
 }
 
+/// The current (unpaid) bill of a trolley with its JSON events and who did each (the JSON of
+/// `domain::actor::Actor`; `None` for rows from before migration 0008): the bill log.
+pub async fn current_log(
+    db: &Db,
+    trolley: i64,
+) -> Result<Option<(BillRow, Vec<(String, Option<String>)>)>, sqlx::Error> {
+    let Some(row): Option<BillRow> = sqlx::query_as(CURRENT)
+        .bind(trolley)
+        .fetch_optional(db.pool())
+        .await?
+    else {
+        return Ok(None);
+    };
+    let events: Vec<(String, Option<String>)> = sqlx::query_as(EVENTS_WITH_ACTORS)
+        .bind(row.id)
+        .fetch_all(db.pool())
+        .await?;
+    Ok(Some((row, events)))
+}
+
 /// Writes one batch — new bills, appended events, state changes, a sale receipt for each
 /// payment — in ONE transaction.
 /// Returns only after the commit did (on SQLite with `synchronous=FULL`: after the fsync).
@@ -136,22 +160,23 @@ pub async fn commit_batch(
     }
     for chunk in events.chunks(CHUNK) {
         let mut sql = String::from(
-            "insert into bill_event (bill_id, seq, kind, scan_id, payment_id, event, created_ms) values ",
+            "insert into bill_event (bill_id, seq, kind, scan_id, payment_id, event, actor, created_ms) values ",
         );
         for i in 0..chunk.len() {
-            let b = i * 7;
+            let b = i * 8;
             if i > 0 {
                 sql.push(',');
             }
             sql.push_str(&format!(
-                "(${},${},${},${},${},${},${})",
+                "(${},${},${},${},${},${},${},${})",
                 b + 1,
                 b + 2,
                 b + 3,
                 b + 4,
                 b + 5,
                 b + 6,
-                b + 7
+                b + 7,
+                b + 8
             ));
         }
         // Only placeholders are generated; every value is bound.
@@ -164,6 +189,7 @@ pub async fn commit_batch(
                 .bind(e.scan_id.clone())
                 .bind(e.payment_id.clone())
                 .bind(e.event.clone())
+                .bind(e.actor.clone())
                 .bind(now_ms);
         }
         q.execute(&mut *tx).await?;

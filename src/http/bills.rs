@@ -8,10 +8,12 @@ use axum::http::StatusCode;
 use axum::routing::{get, post};
 use serde::Deserialize;
 
+use super::actor::actor_of;
 use super::auth::{TrolleyAccess, TrolleyReaders, TrolleyScanners};
 use super::extract::AppJson;
 use crate::http::error::ApiError;
 use crate::runtime::bills::{BillAnswer, Bills, ScanAnswer};
+use crate::runtime::sessions::Sessions;
 use crate::runtime::shop::{CancelAnswer, CheckoutAnswer, CollectAnswer, Shop};
 use crate::state::AppState;
 
@@ -55,21 +57,33 @@ struct VoidRequest {
 
 async fn scan(
     State(shop): State<Shop>,
+    State(sessions): State<Sessions>,
     access: TrolleyAccess<TrolleyScanners>,
     AppJson(body): AppJson<ScanRequest>,
 ) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
+    let actor = actor_of(&access.principal, &sessions);
     let answer = shop
-        .scan(access.trolley, body.scan_id, &body.code, body.quantity)
+        .scan(
+            access.trolley,
+            body.scan_id,
+            &body.code,
+            body.quantity,
+            actor,
+        )
         .await?;
     Ok((StatusCode::CREATED, Json(answer)))
 }
 
 async fn void(
     State(shop): State<Shop>,
+    State(sessions): State<Sessions>,
     access: TrolleyAccess<TrolleyScanners>,
     AppJson(body): AppJson<VoidRequest>,
 ) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
-    let answer = shop.void(access.trolley, body.scan_id, &body.code).await?;
+    let actor = actor_of(&access.principal, &sessions);
+    let answer = shop
+        .void(access.trolley, body.scan_id, &body.code, actor)
+        .await?;
     Ok((StatusCode::CREATED, Json(answer)))
 }
 
@@ -77,18 +91,22 @@ async fn void(
 /// a retried press answers the trolley's current till (see `runtime::shop`).
 async fn checkout(
     State(shop): State<Shop>,
+    State(sessions): State<Sessions>,
     access: TrolleyAccess<TrolleyReaders>,
 ) -> Result<Json<CheckoutAnswer>, ApiError> {
-    Ok(Json(shop.checkout(access.trolley).await?))
+    let actor = actor_of(&access.principal, &sessions);
+    Ok(Json(shop.checkout(access.trolley, actor).await?))
 }
 
 /// The customer cancelled the checkout: the bill opens again and the trolley leaves its queue
 /// for where checkout was pressed; a repeat answers `already_cancelled` (see `runtime::shop`).
 async fn cancel_checkout(
     State(shop): State<Shop>,
+    State(sessions): State<Sessions>,
     access: TrolleyAccess<TrolleyReaders>,
 ) -> Result<Json<CancelAnswer>, ApiError> {
-    Ok(Json(shop.cancel_checkout(access.trolley).await?))
+    let actor = actor_of(&access.principal, &sessions);
+    Ok(Json(shop.cancel_checkout(access.trolley, actor).await?))
 }
 
 /// The customer took the trolley at the pickup bay: the trip is released and the trolley drives

@@ -1,5 +1,5 @@
-//! What only the cashier dashboard needs: a trolley's till audit, its bill's scan log, a cashier
-//! void with a reason, the people on the floor for the map — and the pages: the display board at `/display` and `static/` as the
+//! What only the cashier dashboard needs: a trolley's till audit and its confirmation, its
+//! bill's scan log, a cashier void with a reason, a cashier scan at the till, the people on the floor for the map — and the pages: the display board at `/display` and `static/` as the
 //! fallback, both with a strict Content-Security-Policy.
 
 use axum::Json;
@@ -16,22 +16,27 @@ use tower_http::set_header::SetResponseHeader;
 use super::auth::{Allowed, Planners, TrolleyAccess};
 use super::extract::AppJson;
 use crate::db::Db;
-use crate::domain::bill::{BillEvent, ScanId};
 use crate::geometry::Real;
 use crate::http::error::ApiError;
 use crate::runtime::audit::{AuditAnswer, Audits, BillLog};
 use crate::runtime::bills::{Bills, ScanAnswer};
 use crate::runtime::fleet::Fleet;
 use crate::runtime::live::Live;
-use crate::runtime::shop::{ReturnAnswer, Shop};
+use crate::runtime::sessions::Sessions;
+use crate::runtime::shop::{ConfirmAnswer, ConfirmRequest, ReturnAnswer, Shop};
 use crate::state::AppState;
 
-/// `/api/v1/trolleys/{n}/audit`, `/api/v1/trolleys/{n}/bill/log`,
-/// `/api/v1/trolleys/{n}/bill/cashier-voids`, `/api/v1/trolleys/{n}/return`, `/api/v1/people`,
-/// and the page `/display`.
+/// `/api/v1/trolleys/{n}/audit`, `…/audit/confirm`, `/api/v1/trolleys/{n}/bill/log`,
+/// `/api/v1/trolleys/{n}/bill/cashier-voids`, `…/bill/cashier-scans`,
+/// `/api/v1/trolleys/{n}/return`, `/api/v1/people`, and the page `/display`.
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/api/v1/trolleys/{n}/audit", get(audit))
+        .route("/api/v1/trolleys/{n}/audit/confirm", post(confirm))
+        .route(
+            "/api/v1/trolleys/{n}/bill/cashier-scans",
+            post(cashier_scan),
+        )
         .route("/api/v1/trolleys/{n}/bill/log", get(log))
         .route(
             "/api/v1/trolleys/{n}/bill/cashier-voids",
@@ -80,9 +85,53 @@ async fn audit(
 /// trolley bay; a repeat answers `already_returned` (see `runtime::shop`).
 async fn return_trolley(
     State(shop): State<Shop>,
+    State(sessions): State<Sessions>,
     access: TrolleyAccess<Cashiers>,
 ) -> Result<Json<ReturnAnswer>, ApiError> {
-    Ok(Json(shop.return_trolley(access.trolley).await?))
+    let actor = super::actor::actor_of(&access.principal, &sessions);
+    Ok(Json(shop.return_trolley(access.trolley, actor).await?))
+}
+
+/// What the cashier checked (an age check, a count), recorded in the bill's log; a repeat
+/// answers `already_confirmed` (see `runtime::shop`).
+async fn confirm(
+    State(shop): State<Shop>,
+    State(sessions): State<Sessions>,
+    access: TrolleyAccess<Cashiers>,
+    AppJson(body): AppJson<ConfirmRequest>,
+) -> Result<Json<ConfirmAnswer>, ApiError> {
+    let actor = super::actor::actor_of(&access.principal, &sessions);
+    Ok(Json(shop.confirm_audit(access.trolley, body, actor).await?))
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CashierScanRequest {
+    scan_id: String,
+    code: String,
+    #[serde(default)]
+    quantity: Option<u32>,
+}
+
+/// An item the customer brings to the till, added to a submitted or at-till bill. The same
+/// `scan_id` again answers the first answer and adds nothing.
+async fn cashier_scan(
+    State(shop): State<Shop>,
+    State(sessions): State<Sessions>,
+    access: TrolleyAccess<Cashiers>,
+    AppJson(body): AppJson<CashierScanRequest>,
+) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
+    let actor = super::actor::actor_of(&access.principal, &sessions);
+    let answer = shop
+        .cashier_scan(
+            access.trolley,
+            body.scan_id,
+            &body.code,
+            body.quantity,
+            actor,
+        )
+        .await?;
+    Ok((StatusCode::CREATED, Json(answer)))
 }
 
 async fn log(
@@ -142,19 +191,14 @@ struct CashierVoidRequest {
 /// Takes one unit (or a weighed / labelled item) off a line of a submitted or at-till bill.
 /// The same `scan_id` again answers the first outcome and takes nothing more.
 async fn cashier_void(
-    State(bills): State<Bills>,
+    State(shop): State<Shop>,
+    State(sessions): State<Sessions>,
     access: TrolleyAccess<Cashiers>,
     AppJson(body): AppJson<CashierVoidRequest>,
 ) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
-    let scan_id = ScanId::new(body.scan_id).map_err(|e| ApiError::Invalid(e.to_string()))?;
-    let event = BillEvent::CashierVoid {
-        scan_id: scan_id.clone(),
-        line: body.line,
-        reason: body.reason,
-    };
-    let (outcome, _) = bills.event(access.trolley, event).await?;
-    Ok((
-        StatusCode::CREATED,
-        Json(ScanAnswer::from_outcome(scan_id, outcome)),
-    ))
+    let actor = super::actor::actor_of(&access.principal, &sessions);
+    let answer = shop
+        .cashier_void(access.trolley, body.scan_id, body.line, body.reason, actor)
+        .await?;
+    Ok((StatusCode::CREATED, Json(answer)))
 }

@@ -17,7 +17,8 @@ use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 
 use crate::db::{self, Db};
-use crate::domain::audit::{Audit, AuditFacts, AuditRules, decide};
+use crate::domain::actor::Actor;
+use crate::domain::audit::{AgeOutcome, Audit, AuditCheck, AuditFacts, AuditRules, decide};
 use crate::domain::bill::{Amount, BillEvent, BillState};
 use crate::domain::money::Minor;
 use crate::runtime::bills::{Bills, WriterError};
@@ -71,10 +72,12 @@ pub struct AuditAnswer {
 pub struct LogEntry {
     /// Position in the log (0-based).
     pub seq: usize,
-    /// `scan`, `void`, `submit`, `cancel_checkout`, `reopen`, `cashier_void`, `at_till`,
-    /// `paid`, `abandon`.
+    /// `scan`, `void`, `submit`, `cancel_checkout`, `reopen`, `cashier_void`, `cashier_scan`,
+    /// `audit_confirm`, `at_till`, `paid`, `abandon`.
     #[serde(rename = "type")]
     pub kind: &'static str,
+    /// Who did it (`None`: written before actors were recorded).
+    pub actor: Option<Actor>,
     /// The request's idempotency key (scans and voids).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub scan_id: Option<String>,
@@ -99,6 +102,21 @@ pub struct LogEntry {
     /// A cashier's reason.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+    /// An audit confirmation: `age_check` or `partial`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub check: Option<&'static str>,
+    /// An age check: the age limit checked \[years\].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_age: Option<u8>,
+    /// An age check: whether an ID was seen.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub id_seen: Option<bool>,
+    /// A count: items counted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub items_counted: Option<u32>,
+    /// An audit confirmation's outcome: `ok`, `refused` (age), `mismatch` (count).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outcome: Option<&'static str>,
 }
 
 /// The log of a trolley's current bill.
@@ -113,10 +131,16 @@ pub struct BillLog {
 }
 
 impl LogEntry {
-    fn new(seq: usize, e: &BillEvent) -> Self {
+    fn new(seq: usize, e: &BillEvent, actor: Option<Actor>) -> Self {
         let mut entry = LogEntry {
             seq,
             kind: "",
+            actor,
+            check: None,
+            min_age: None,
+            id_seen: None,
+            items_counted: None,
+            outcome: None,
             scan_id: None,
             code: None,
             name: None,
@@ -127,8 +151,12 @@ impl LogEntry {
             reason: None,
         };
         match e {
-            BillEvent::Scan(s) => {
-                entry.kind = "scan";
+            BillEvent::Scan(s) | BillEvent::CashierScan(s) => {
+                entry.kind = if matches!(e, BillEvent::Scan(_)) {
+                    "scan"
+                } else {
+                    "cashier_scan"
+                };
                 entry.scan_id = Some(s.scan_id.to_string());
                 entry.code = Some(s.code.to_string());
                 entry.name = Some(s.product.name.clone());
@@ -160,14 +188,43 @@ impl LogEntry {
                 entry.line = Some(*line);
                 entry.reason = Some(reason.clone());
             }
-            BillEvent::CashierScan(s) => {
-                entry.kind = "cashier_scan";
-                entry.scan_id = Some(s.scan_id.to_string());
-                entry.code = Some(s.code.to_string());
+            BillEvent::AuditConfirm(c) => {
+                entry.kind = "audit_confirm";
+                match *c {
+                    AuditCheck::AgeCheck {
+                        min_age,
+                        id_seen,
+                        outcome,
+                    } => {
+                        entry.check = Some("age_check");
+                        entry.min_age = Some(min_age);
+                        entry.id_seen = Some(id_seen);
+                        entry.outcome = Some(match outcome {
+                            AgeOutcome::Ok => "ok",
+                            AgeOutcome::Refused => "refused",
+                        });
+                    }
+                    AuditCheck::Partial {
+                        items_counted,
+                        outcome,
+                    } => {
+                        entry.check = Some("partial");
+                        entry.items_counted = Some(items_counted);
+                        entry.outcome = Some(match outcome {
+                            crate::domain::audit::CountOutcome::Ok => "ok",
+                            crate::domain::audit::CountOutcome::Mismatch => "mismatch",
+                        });
+                    }
+                }
             }
-            BillEvent::AuditConfirm(_) => entry.kind = "audit_confirm",
             BillEvent::AtTill => entry.kind = "at_till",
             BillEvent::Paid { .. } => entry.kind = "paid",
+        }
+        if entry.actor.is_none()
+            && let BillEvent::Paid { actor, .. } = e
+        {
+            // Payments kept their actor in the event before the column existed.
+            entry.actor = actor.clone();
         }
         entry
     }
@@ -232,7 +289,7 @@ impl Audits {
 
     /// The log of `trolley`'s current (unpaid) bill.
     pub async fn log(&self, db: &Db, trolley: i64) -> Result<BillLog, AuditError> {
-        let Some((row, events)) = db::bills::current(db, trolley).await? else {
+        let Some((row, events)) = db::bills::current_log(db, trolley).await? else {
             return Ok(BillLog {
                 trolley,
                 bill_id: None,
@@ -240,13 +297,18 @@ impl Audits {
             });
         };
         let mut entries = Vec::with_capacity(events.len());
-        for (seq, text) in events.iter().enumerate() {
-            let e: BillEvent =
-                serde_json::from_str(text).map_err(|source| AuditError::UnreadableEntry {
-                    bill: row.id,
-                    source,
-                })?;
-            entries.push(LogEntry::new(seq, &e));
+        for (seq, (text, actor)) in events.iter().enumerate() {
+            let unreadable = |source| AuditError::UnreadableEntry {
+                bill: row.id,
+                source,
+            };
+            let e: BillEvent = serde_json::from_str(text).map_err(unreadable)?;
+            let actor = actor
+                .as_deref()
+                .map(serde_json::from_str::<Actor>)
+                .transpose()
+                .map_err(unreadable)?;
+            entries.push(LogEntry::new(seq, &e, actor));
         }
         Ok(BillLog {
             trolley,

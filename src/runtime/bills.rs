@@ -6,6 +6,9 @@
 //! first answer), writes the whole batch's log rows in ONE transaction, and only then answers
 //! — so no scan is acknowledged before it is on disk, and many scans share one fsync.
 //!
+//! Every command that writes carries its [`Actor`]: the log row keeps it beside the event
+//! (`bill_event.actor`, migration 0008), so the bill log says who did what.
+//!
 //! On a failed commit every command of the batch is answered [`WriterError::NotSaved`] and the
 //! bills it touched are reloaded from the log, so memory never runs ahead of the database.
 //!
@@ -23,6 +26,7 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::db::bills::{BillRow, EventRow, HeaderChange};
 use crate::db::{self, Db};
+use crate::domain::actor::Actor;
 use crate::domain::bill::{
     Bill, BillError, BillEvent, BillView, LineView, Outcome, Scan, ScanId, Void,
 };
@@ -112,11 +116,16 @@ type Reply<T> = oneshot::Sender<Result<T, WriterError>>;
 /// What the writer can be asked.
 #[derive(Debug)]
 pub enum Cmd {
-    /// Add a scan. `item` is the handler's code resolution and product lookup (its error is
-    /// answered only if the `scan_id` is new: a retry gets its first answer).
+    /// Add a scan (the customer's, or a cashier's at the till). `item` is the handler's code
+    /// resolution and product lookup (its error is answered only if the `scan_id` is new: a
+    /// retry gets its first answer).
     Scan {
         /// The trolley.
         trolley: i64,
+        /// A cashier's scan at the till (`cashier_scan`) rather than the customer's.
+        at_till: bool,
+        /// Who scanned.
+        actor: Actor,
         /// Idempotency key.
         scan_id: ScanId,
         /// The resolved code and its product, or why not.
@@ -130,6 +139,8 @@ pub enum Cmd {
     Void {
         /// The trolley.
         trolley: i64,
+        /// Who voided.
+        actor: Actor,
         /// Idempotency key.
         scan_id: ScanId,
         /// The resolved code, or why not.
@@ -141,6 +152,8 @@ pub enum Cmd {
     Checkout {
         /// The trolley.
         trolley: i64,
+        /// Who pressed checkout.
+        actor: Actor,
         /// Where the answer goes.
         reply: Reply<BillAnswer>,
     },
@@ -152,6 +165,11 @@ pub enum Cmd {
         trolley: i64,
         /// The event.
         event: BillEvent,
+        /// Who did it.
+        actor: Actor,
+        /// What must hold of the bill first (checked in the writer, so nothing slips in
+        /// between the check and the event).
+        gate: Gate,
         /// The outcome and the bill as it is after the event (before retiring a paid one).
         reply: Reply<(Outcome, BillAnswer)>,
     },
@@ -198,6 +216,15 @@ impl Cmd {
             }
         }
     }
+}
+
+/// What must hold of a bill before an event is applied to it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Gate {
+    /// Nothing.
+    None,
+    /// The age check (`domain::bill::Bill::age_gate`): a payment under age-checking rules.
+    AgeChecked,
 }
 
 /// The handle to the bill writer. Cheap to clone.
@@ -260,16 +287,19 @@ impl Bills {
         rx.await.map_err(|_| gone())?
     }
 
-    /// Adds a scan (see [`Cmd::Scan`]).
+    /// Adds a scan by `actor`; `at_till`: a cashier's at the till (see [`Cmd::Scan`]).
     pub async fn scan(
         &self,
         trolley: i64,
         scan_id: ScanId,
         item: Result<(Resolution, Arc<Product>), CatalogueError>,
         quantity: Option<u32>,
+        (at_till, actor): (bool, Actor),
     ) -> Result<ScanAnswer, WriterError> {
         self.ask(|reply| Cmd::Scan {
             trolley,
+            at_till,
+            actor,
             scan_id,
             item,
             quantity,
@@ -278,15 +308,17 @@ impl Bills {
         .await
     }
 
-    /// Takes one off (see [`Cmd::Void`]).
+    /// Takes one off, by `actor` (see [`Cmd::Void`]).
     pub async fn void(
         &self,
         trolley: i64,
         scan_id: ScanId,
         item: Result<Resolution, CatalogueError>,
+        actor: Actor,
     ) -> Result<ScanAnswer, WriterError> {
         self.ask(|reply| Cmd::Void {
             trolley,
+            actor,
             scan_id,
             item,
             reply,
@@ -294,20 +326,54 @@ impl Bills {
         .await
     }
 
-    /// Freezes the bill.
+    /// Freezes the bill, as the store system (see [`Bills::checkout_by`]).
     pub async fn checkout(&self, trolley: i64) -> Result<BillAnswer, WriterError> {
-        self.ask(|reply| Cmd::Checkout { trolley, reply }).await
+        self.checkout_by(trolley, Actor::System).await
     }
 
-    /// Applies any other bill event (see [`Cmd::Event`]).
+    /// Freezes the bill: `actor` pressed checkout.
+    pub async fn checkout_by(&self, trolley: i64, actor: Actor) -> Result<BillAnswer, WriterError> {
+        self.ask(|reply| Cmd::Checkout {
+            trolley,
+            actor,
+            reply,
+        })
+        .await
+    }
+
+    /// Applies any other bill event as the store system (arrival at the till, a restart's
+    /// reconciliation; see [`Bills::event_by`]).
     pub async fn event(
         &self,
         trolley: i64,
         event: BillEvent,
     ) -> Result<(Outcome, BillAnswer), WriterError> {
+        self.event_by(trolley, event, Actor::System).await
+    }
+
+    /// Applies any other bill event, done by `actor` (see [`Cmd::Event`]).
+    pub async fn event_by(
+        &self,
+        trolley: i64,
+        event: BillEvent,
+        actor: Actor,
+    ) -> Result<(Outcome, BillAnswer), WriterError> {
+        self.gated(trolley, event, actor, Gate::None).await
+    }
+
+    /// [`Bills::event_by`] once `gate` holds of the bill (else its [`BillError`]).
+    pub async fn gated(
+        &self,
+        trolley: i64,
+        event: BillEvent,
+        actor: Actor,
+        gate: Gate,
+    ) -> Result<(Outcome, BillAnswer), WriterError> {
         self.ask(|reply| Cmd::Event {
             trolley,
             event,
+            actor,
+            gate,
             reply,
         })
         .await
@@ -480,11 +546,13 @@ impl Writer {
         })
     }
 
-    /// Applies `event` to trolley's bill and queues its log row; `Err` leaves all unchanged.
+    /// Applies `event` by `actor` to trolley's bill and queues its log row; `Err` leaves all
+    /// unchanged.
     fn apply(
         &mut self,
         trolley: i64,
         event: BillEvent,
+        actor: &Actor,
         batch: &mut Batch,
     ) -> Result<(Outcome, bool), BillError> {
         let mut new_id = None;
@@ -518,6 +586,7 @@ impl Writer {
             scan_id,
             payment_id: payment_key(&event),
             event: json,
+            actor: serde_json::to_string(actor).ok(),
         });
         live.seq += 1;
         if live.bill.state() != live.stored_state {
@@ -548,12 +617,14 @@ impl Writer {
         match cmd {
             Cmd::Scan {
                 trolley,
+                at_till,
+                actor,
                 scan_id,
                 item,
                 quantity,
                 reply,
             } => {
-                let result = self.scan(trolley, scan_id, item, quantity, batch);
+                let result = self.scan(trolley, scan_id, item, quantity, (at_till, &actor), batch);
                 match &result {
                     Ok((_, true)) => stats.duplicates.fetch_add(1, Relaxed),
                     Ok((_, false)) => stats.scans.fetch_add(1, Relaxed),
@@ -565,6 +636,7 @@ impl Writer {
             }
             Cmd::Void {
                 trolley,
+                actor,
                 scan_id,
                 item,
                 reply,
@@ -576,7 +648,7 @@ impl Writer {
                     },
                     Ok(resolution) => {
                         let event = BillEvent::Void(Void::new(scan_id.clone(), &resolution));
-                        self.apply(trolley, event, batch)
+                        self.apply(trolley, event, &actor, batch)
                             .map(|(o, dup)| (ScanAnswer::new(scan_id, o), dup))
                             .map_err(WriterError::from)
                     }
@@ -590,9 +662,13 @@ impl Writer {
                     .pending
                     .push(Pending::Scan(reply, result.map(|(a, _)| a)));
             }
-            Cmd::Checkout { trolley, reply } => {
+            Cmd::Checkout {
+                trolley,
+                actor,
+                reply,
+            } => {
                 let result = self
-                    .apply(trolley, BillEvent::Submit, batch)
+                    .apply(trolley, BillEvent::Submit, &actor, batch)
                     .map_err(WriterError::from)
                     .and_then(|_| self.answer_bill(trolley));
                 if result.is_err() {
@@ -607,12 +683,15 @@ impl Writer {
             Cmd::Event {
                 trolley,
                 event,
+                actor,
+                gate,
                 reply,
             } => {
                 // Paid and abandoned bills are final: retired like a payment.
                 let paid = matches!(event, BillEvent::Paid { .. } | BillEvent::Abandon);
                 let result = self
-                    .apply(trolley, event, batch)
+                    .check(trolley, gate)
+                    .and_then(|()| self.apply(trolley, event, &actor, batch))
                     .map_err(WriterError::from)
                     .and_then(|(outcome, _)| Ok((outcome, self.answer_bill(trolley)?)));
                 if result.is_err() {
@@ -642,6 +721,14 @@ impl Writer {
         }
     }
 
+    /// Whether `gate` holds of trolley's bill now (a bill not yet written holds everything).
+    fn check(&self, trolley: i64, gate: Gate) -> Result<(), BillError> {
+        match (gate, self.live.get(&trolley)) {
+            (Gate::AgeChecked, Some(l)) => l.bill.age_gate(),
+            _ => Ok(()),
+        }
+    }
+
     fn retry_answer(&self, trolley: i64, scan_id: &ScanId) -> Option<ScanAnswer> {
         let live = self.live.get(&trolley)?;
         let o = live.bill.outcome_of(scan_id)?;
@@ -654,6 +741,7 @@ impl Writer {
         scan_id: ScanId,
         item: Result<(Resolution, Arc<Product>), CatalogueError>,
         quantity: Option<u32>,
+        (at_till, actor): (bool, &Actor),
         batch: &mut Batch,
     ) -> Result<(ScanAnswer, bool), WriterError> {
         let (resolution, product) = match item {
@@ -675,7 +763,12 @@ impl Writer {
                     .ok_or(e.into());
             }
         };
-        self.apply(trolley, BillEvent::Scan(scan), batch)
+        let event = if at_till {
+            BillEvent::CashierScan(scan)
+        } else {
+            BillEvent::Scan(scan)
+        };
+        self.apply(trolley, event, actor, batch)
             .map(|(o, dup)| (ScanAnswer::new(scan_id, o), dup))
             .map_err(WriterError::from)
     }

@@ -54,6 +54,22 @@
 //! The `paid` entry records who took the payment ([`Actor`]), and the same transaction that
 //! writes it takes the store's next receipt number (`db::bills::commit_batch`,
 //! `db::receipts`): a payment is committed with its number or not at all.
+//!
+//! Under audit rules that check ages (`age_check`, the default), a bill with an age-limited
+//! line is paid only after the cashier confirmed an `ok` age check ([`Shop::confirm_audit`]);
+//! the bill writer checks it in the same step that writes `paid` (`runtime::bills::Gate`), so
+//! a cashier scan cannot slip an unchecked bottle in between. Until then the payment is 409
+//! and says what to do; a refused check is 409 naming the lines to void.
+//!
+//! # Who did what
+//! Every method that writes a bill event takes its [`Actor`] (the HTTP caller, the trolley's
+//! device, the simulated shoppers and cashier); what the store does on its own (arrival at the
+//! till, a restart's reconciliation) is [`Actor::System`].
+//!
+//! # At the till
+//! [`Shop::cashier_scan`] adds an item the customer brings to the till (a `cashier_scan` in the
+//! log, idempotent on `scan_id` as a scan), [`Shop::cashier_void`] takes one off, both while the
+//! bill is `submitted` or `at_till`; [`Shop::confirm_audit`] records what the cashier checked.
 
 use std::sync::Arc;
 
@@ -61,12 +77,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::db::Db;
 use crate::domain::actor::Actor;
-use crate::domain::bill::{BillError, BillEvent, BillState, ScanId};
+use crate::domain::audit::{AgeOutcome, AuditCheck, CountOutcome, Decision};
+use crate::domain::bill::{AgeCheckView, BillError, BillEvent, BillState, CountCheckView, ScanId};
 use crate::domain::money::Minor;
 use crate::domain::till_queue::{QueueError, TillId};
 use crate::domain::trip::TripPhase;
 use crate::runtime::audit::Audits;
-use crate::runtime::bills::{BillAnswer, Bills, ScanAnswer, WriterError};
+use crate::runtime::bills::{BillAnswer, Bills, Gate, ScanAnswer, WriterError};
 use crate::runtime::catalogue::Catalogue;
 use crate::runtime::catalogue::CatalogueError;
 use crate::runtime::devices::Devices;
@@ -334,8 +351,8 @@ fn scan_id(s: String) -> Result<ScanId, ShopError> {
 }
 
 impl Shop {
-    /// Checkout pressed on trolley `n` (see the module doc).
-    pub async fn checkout(&self, n: i64) -> Result<CheckoutAnswer, ShopError> {
+    /// Checkout pressed on trolley `n` by `actor` (see the module doc).
+    pub async fn checkout(&self, n: i64, actor: Actor) -> Result<CheckoutAnswer, ShopError> {
         let fleet = self.live.fleet()?;
         let number = number(n)?;
         let view = fleet.trolley(number).await?;
@@ -343,7 +360,7 @@ impl Shop {
             let bill = self.bills.get(n).await?;
             return Ok(CheckoutAnswer { bill, trip });
         }
-        let bill = self.bills.checkout(n).await?;
+        let bill = self.bills.checkout_by(n, actor).await?;
         let lines = u32::try_from(bill.view.lines.len()).unwrap_or(u32::MAX);
         match fleet.checkout(number, lines).await {
             Ok(a) => Ok(CheckoutAnswer {
@@ -402,8 +419,8 @@ impl Shop {
         }
     }
 
-    /// The customer cancels trolley `n`'s checkout (see the module doc).
-    pub async fn cancel_checkout(&self, n: i64) -> Result<CancelAnswer, ShopError> {
+    /// The customer (`actor`) cancels trolley `n`'s checkout (see the module doc).
+    pub async fn cancel_checkout(&self, n: i64, actor: Actor) -> Result<CancelAnswer, ShopError> {
         let fleet = self.live.fleet()?;
         let number = number(n)?;
         let answer = |phase, already_cancelled, bill| CancelAnswer {
@@ -419,7 +436,10 @@ impl Shop {
                 let bill = self.bills.get(n).await?;
                 if bill.view.state == BillState::Submitted {
                     // A refused checkout (no open till) left the bill submitted: open it again.
-                    let (_, bill) = self.bills.event(n, BillEvent::CancelCheckout).await?;
+                    let (_, bill) = self
+                        .bills
+                        .event_by(n, BillEvent::CancelCheckout, actor)
+                        .await?;
                     return Ok(answer(p, false, bill));
                 }
                 if p == Some(TripPhase::Shopping) {
@@ -438,7 +458,10 @@ impl Shop {
                 });
             }
         }
-        let (_, bill) = self.bills.event(n, BillEvent::CancelCheckout).await?;
+        let (_, bill) = self
+            .bills
+            .event_by(n, BillEvent::CancelCheckout, actor)
+            .await?;
         match fleet.cancel_checkout(number).await {
             Ok(()) => {
                 let now = fleet.trolley(number).await?.phase.phase;
@@ -461,8 +484,8 @@ impl Shop {
         }
     }
 
-    /// A cashier returns trolley `n`, left in the store (see the module doc).
-    pub async fn return_trolley(&self, n: i64) -> Result<ReturnAnswer, ShopError> {
+    /// A cashier (`actor`) returns trolley `n`, left in the store (see the module doc).
+    pub async fn return_trolley(&self, n: i64, actor: Actor) -> Result<ReturnAnswer, ShopError> {
         let fleet = self.live.fleet()?;
         let number = number(n)?;
         let before = fleet.trolley(number).await?.phase.phase;
@@ -476,7 +499,7 @@ impl Shop {
         let bill = self.bills.get(n).await?;
         let abandoned_bill = match (bill.view.state, bill.id) {
             (BillState::Open, Some(id)) => {
-                self.bills.event(n, BillEvent::Abandon).await?;
+                self.bills.event_by(n, BillEvent::Abandon, actor).await?;
                 Some(id)
             }
             (BillState::Open, None) => None,
@@ -506,17 +529,18 @@ impl Shop {
         })
     }
 
-    /// A scanner scans `code` into trolley `n`'s bill.
+    /// A scanner (`actor`) scans `code` into trolley `n`'s bill.
     pub async fn scan(
         &self,
         n: i64,
         id: String,
         code: &str,
         quantity: Option<u32>,
+        actor: Actor,
     ) -> Result<ScanAnswer, ShopError> {
         let id = scan_id(id)?;
         let item = self.catalogue.find(code);
-        let answer = self.bills.scan(n, id, item, quantity).await;
+        let answer = self.bills.scan(n, id, item, quantity, (false, actor)).await;
         if let Err(WriterError::Item(CatalogueError::UnknownProduct(_))) = &answer {
             // An unknown code: the till audit counts these (see runtime::audit).
             self.audits.unknown_scan(n);
@@ -524,12 +548,168 @@ impl Shop {
         Ok(answer?)
     }
 
-    /// A scanner takes `code` off trolley `n`'s bill.
-    pub async fn void(&self, n: i64, id: String, code: &str) -> Result<ScanAnswer, ShopError> {
+    /// A scanner (`actor`) takes `code` off trolley `n`'s bill.
+    pub async fn void(
+        &self,
+        n: i64,
+        id: String,
+        code: &str,
+        actor: Actor,
+    ) -> Result<ScanAnswer, ShopError> {
         let id = scan_id(id)?;
         let item = self.catalogue.read(code);
-        Ok(self.bills.void(n, id, item).await?)
+        Ok(self.bills.void(n, id, item, actor).await?)
     }
+
+    /// A cashier (`actor`) adds `code`, an item the customer brought to the till, to trolley
+    /// `n`'s submitted or at-till bill (see the module doc). A retry of `id` answers the first
+    /// answer, also after a restart (the bill's log holds it).
+    pub async fn cashier_scan(
+        &self,
+        n: i64,
+        id: String,
+        code: &str,
+        quantity: Option<u32>,
+        actor: Actor,
+    ) -> Result<ScanAnswer, ShopError> {
+        let id = scan_id(id)?;
+        let item = self.catalogue.find(code);
+        Ok(self
+            .bills
+            .scan(n, id, item, quantity, (true, actor))
+            .await?)
+    }
+
+    /// A cashier (`actor`) takes one unit (or a weighed or labelled item) off `line` of trolley
+    /// `n`'s submitted or at-till bill, for `reason`. A retry of `id` answers the first outcome.
+    pub async fn cashier_void(
+        &self,
+        n: i64,
+        id: String,
+        line: u32,
+        reason: String,
+        actor: Actor,
+    ) -> Result<ScanAnswer, ShopError> {
+        let scan_id = scan_id(id)?;
+        let event = BillEvent::CashierVoid {
+            scan_id: scan_id.clone(),
+            line,
+            reason,
+        };
+        let (outcome, _) = self.bills.event_by(n, event, actor).await?;
+        Ok(ScanAnswer::from_outcome(scan_id, outcome))
+    }
+
+    /// The cashier (`actor`) confirms what they checked on trolley `n`'s submitted or at-till
+    /// bill. An age check is for the bill's highest age limit now. The same confirmation again
+    /// changes nothing (`already_confirmed`).
+    pub async fn confirm_audit(
+        &self,
+        n: i64,
+        req: ConfirmRequest,
+        actor: Actor,
+    ) -> Result<ConfirmAnswer, ShopError> {
+        let before = self.bills.get(n).await?;
+        let (check, already_confirmed) = match req {
+            ConfirmRequest::AgeCheck { id_seen, outcome } => {
+                let min_age = before
+                    .view
+                    .min_age
+                    .ok_or(ShopError::Bills(WriterError::Bill(BillError::NoAgeLimit)))?;
+                let same = before.view.age_check
+                    == Some(AgeCheckView {
+                        min_age,
+                        id_seen,
+                        outcome,
+                    });
+                let check = AuditCheck::AgeCheck {
+                    min_age,
+                    id_seen,
+                    outcome,
+                };
+                (check, same)
+            }
+            ConfirmRequest::Partial {
+                items_counted,
+                outcome,
+            } => {
+                let same = before.view.count_check
+                    == Some(CountCheckView {
+                        items_counted,
+                        outcome,
+                    });
+                let check = AuditCheck::Partial {
+                    items_counted,
+                    outcome,
+                };
+                (check, same)
+            }
+        };
+        let (_, bill) = self
+            .bills
+            .event_by(n, BillEvent::AuditConfirm(check), actor)
+            .await?;
+        let payment_refused = match self.age_gate() {
+            Gate::AgeChecked => bill.view.age_gate().err().map(|e| e.to_string()),
+            Gate::None => None,
+        };
+        Ok(ConfirmAnswer {
+            trolley: n,
+            bill_id: bill.id,
+            check,
+            already_confirmed,
+            payable: payment_refused.is_none(),
+            payment_refused,
+        })
+    }
+
+    /// What a payment must wait for under the audit rules.
+    fn age_gate(&self) -> Gate {
+        if self.audits.rules().age_check {
+            Gate::AgeChecked
+        } else {
+            Gate::None
+        }
+    }
+}
+
+/// `POST /api/v1/trolleys/{n}/audit/confirm`: what the cashier checked. Tagged by `check`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(tag = "check", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ConfirmRequest {
+    /// The customer's age: whether an ID was seen and the decision. The document's kind and
+    /// the birth date are not asked for (nor kept).
+    AgeCheck {
+        /// Whether the cashier saw an ID (`ok` needs one).
+        id_seen: bool,
+        /// Old enough, or refused.
+        outcome: AgeOutcome,
+    },
+    /// An item count against the bill.
+    Partial {
+        /// Items counted (1 to the bill's item count).
+        items_counted: u32,
+        /// Whether they matched the bill.
+        outcome: CountOutcome,
+    },
+}
+
+/// What a confirmation answers.
+#[derive(Debug, Clone, Serialize)]
+pub struct ConfirmAnswer {
+    /// The trolley.
+    pub trolley: i64,
+    /// The bill.
+    pub bill_id: Option<i64>,
+    /// What was recorded (an age check with the age limit it was for).
+    pub check: AuditCheck,
+    /// Whether the same confirmation was recorded before (a repeat: nothing changed).
+    pub already_confirmed: bool,
+    /// Whether the age check lets the bill be paid now.
+    pub payable: bool,
+    /// Why not: the payment's 409 detail.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub payment_refused: Option<String>,
 }
 
 /// How a customer pays (the domain's, which refunds give money back by too).
@@ -713,6 +893,10 @@ impl Shop {
             });
         }
         let (_, bill) = self.bills.event(req.trolley, BillEvent::AtTill).await?;
+        // Said before the amount, so the cashier learns first what to check.
+        if self.age_gate() == Gate::AgeChecked {
+            bill.view.age_gate().map_err(WriterError::Bill)?;
+        }
         if bill.view.total_minor.0 != req.amount_minor {
             return Err(ShopError::WrongAmount {
                 amount: req.amount_minor,
@@ -725,9 +909,13 @@ impl Shop {
             method: req.method.as_str().to_owned(),
             till: Some(till),
             tendered_minor: req.tendered_minor.map(Minor),
-            actor: Some(actor),
+            actor: Some(actor.clone()),
         };
-        match self.bills.event(req.trolley, event).await {
+        match self
+            .bills
+            .gated(req.trolley, event, actor, self.age_gate())
+            .await
+        {
             Ok(_) => {}
             Err(e) => {
                 // A concurrent retry of the same payment may have been written meanwhile.
@@ -779,7 +967,7 @@ impl ShopPort for ServiceShop {
         let k = self.seq.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let id = format!("sim-{:x}-{k}", std::process::id());
         self.shop
-            .scan(i64::from(trolley), id, code, None)
+            .scan(i64::from(trolley), id, code, None, Actor::SimulatedShopper)
             .await
             .map(|_| ())
             .map_err(sim_error)
@@ -787,7 +975,7 @@ impl ShopPort for ServiceShop {
 
     async fn checkout(&self, trolley: u32) -> Result<(), SimError> {
         self.shop
-            .checkout(i64::from(trolley))
+            .checkout(i64::from(trolley), Actor::SimulatedShopper)
             .await
             .map(|_| ())
             .map_err(sim_error)
@@ -802,7 +990,9 @@ impl ShopPort for ServiceShop {
     }
 }
 
-/// The simulated cashier: pays the bill's total by card through [`Shop::pay`].
+/// The simulated cashier: confirms what the audit asks (an age check as `ok` with an ID seen,
+/// a count as matching) through [`Shop::confirm_audit`], as a real cashier must before
+/// payment, then pays the bill's total by card through [`Shop::pay`].
 #[derive(Clone)]
 pub struct ServiceCashier {
     shop: Shop,
@@ -818,6 +1008,35 @@ impl ServiceCashier {
 impl CashierPort for ServiceCashier {
     async fn take_payment(&self, till: TillId, trolley: u32) -> Result<(), SimError> {
         let n = i64::from(trolley);
+        let shop = &self.shop;
+        let audit = shop
+            .audits
+            .audit(&shop.db, &shop.bills, n)
+            .await
+            .map_err(sim_error)?;
+        let (age, items) = match audit.audit.decision {
+            Decision::Ready => (false, 0),
+            Decision::Partial { items } => (false, items),
+            Decision::AgeCheck { items, .. } => (true, items),
+        };
+        if age {
+            let req = ConfirmRequest::AgeCheck {
+                id_seen: true,
+                outcome: AgeOutcome::Ok,
+            };
+            shop.confirm_audit(n, req, Actor::Simulated)
+                .await
+                .map_err(sim_error)?;
+        }
+        if items > 0 {
+            let req = ConfirmRequest::Partial {
+                items_counted: items,
+                outcome: CountOutcome::Ok,
+            };
+            shop.confirm_audit(n, req, Actor::Simulated)
+                .await
+                .map_err(sim_error)?;
+        }
         let bill = self.shop.bills.get(n).await.map_err(sim_error)?;
         let id = bill
             .id

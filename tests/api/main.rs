@@ -8,6 +8,7 @@ mod support;
 mod bills;
 mod cancel_return;
 mod cashier;
+mod checks;
 mod codes;
 mod contract;
 mod dashboard;

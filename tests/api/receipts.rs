@@ -327,7 +327,13 @@ async fn three_tills_take_300_payments_numbered_without_gap_or_repeat(app: TestA
                 let code = &codes[(n as usize + k) % codes.len()];
                 state
                     .shop
-                    .scan(n, format!("p300-{n}-{k}"), code, Some(1 + k as u32 % 3))
+                    .scan(
+                        n,
+                        format!("p300-{n}-{k}"),
+                        code,
+                        Some(1 + k as u32 % 3),
+                        Actor::System,
+                    )
                     .await
                     .expect("scan");
                 let bill = state.bills.checkout(n).await.expect("checkout");
@@ -430,7 +436,13 @@ async fn concurrent_transactions_take_numbers_in_turn_and_rollbacks_give_them_ba
     // A bill for the receipts to name.
     app.state
         .shop
-        .scan(1, "tx-1".into(), unit_products()[0].gtin.as_str(), None)
+        .scan(
+            1,
+            "tx-1".into(),
+            unit_products()[0].gtin.as_str(),
+            None,
+            Actor::System,
+        )
         .await
         .expect("scan");
     let bill = app.state.bills.get(1).await.expect("bill").id.expect("id");

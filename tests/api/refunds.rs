@@ -51,7 +51,13 @@ pub(crate) async fn paid_bill_at(
     for (k, (i, q)) in items.iter().enumerate() {
         app.state
             .shop
-            .scan(n, format!("{tag}-{k}"), all[*i].gtin.as_str(), Some(*q))
+            .scan(
+                n,
+                format!("{tag}-{k}"),
+                all[*i].gtin.as_str(),
+                Some(*q),
+                Actor::System,
+            )
             .await
             .expect("scan");
     }
@@ -266,7 +272,13 @@ async fn a_line_is_refunded_in_parts_and_never_beyond_what_was_sold(app: TestApp
     // An unpaid bill cannot be refunded.
     app.state
         .shop
-        .scan(3, "unpaid-1".into(), products()[0].gtin.as_str(), None)
+        .scan(
+            3,
+            "unpaid-1".into(),
+            products()[0].gtin.as_str(),
+            None,
+            Actor::System,
+        )
         .await
         .expect("scan");
     let open = app.state.bills.get(3).await.expect("bill");

@@ -157,6 +157,7 @@ pub(crate) async fn upgrade(
     let tasks = st.tasks.clone();
     // Taken before the upgrade: a credential ended in between gives a cancelled guard.
     let revoked = st.auth_guard(&access.principal);
+    let actor = crate::http::actor::actor_of(&access.principal, &st.sessions);
     Ok(ws.on_upgrade(move |socket| {
         tasks.track_future(async move {
             let (ticket, replaced) = conns.claim(n);
@@ -173,6 +174,7 @@ pub(crate) async fn upgrade(
             let clock = SocketClock::default();
             let mut inbox = TrolleyInbox {
                 shop: st.shop.clone(),
+                actor: actor.clone(),
                 fleet: fleet.clone(),
                 clock: clock.clone(),
                 n,
@@ -345,6 +347,8 @@ enum Button {
 
 struct TrolleyInbox {
     shop: Shop,
+    /// The trolley's device, as its buttons' bill events record it.
+    actor: crate::domain::actor::Actor,
     fleet: Fleet,
     clock: SocketClock,
     n: u32,
@@ -435,7 +439,7 @@ impl TrolleyInbox {
     /// The checkout button: what `POST /api/v1/trolleys/{n}/checkout` does (the same code).
     async fn checkout(&self) -> Result<(), String> {
         self.shop
-            .checkout(i64::from(self.n))
+            .checkout(i64::from(self.n), self.actor.clone())
             .await
             .map(|_| ())
             // The detail the REST route would answer, so both say the same.
@@ -458,7 +462,7 @@ impl TrolleyInbox {
     /// The cancel button: what `POST /api/v1/trolleys/{n}/checkout/cancel` does (the same code).
     async fn cancel(&self) -> Result<(), String> {
         self.shop
-            .cancel_checkout(i64::from(self.n))
+            .cancel_checkout(i64::from(self.n), self.actor.clone())
             .await
             .map(|_| ())
             .map_err(|e| ApiError::from(e).to_string())
