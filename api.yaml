@@ -1301,7 +1301,8 @@ paths:
       tags: [live]
       summary: Open the till; the back of longer queues may move over to it.
       description: |
-        No body. Opening an open till changes nothing (200, `moved` empty).
+        No body. Opening an open till changes nothing (200, `moved` empty). Every accepted call
+        is recorded with who made it: `last_change` of the till state.
       operationId: openTill
       x-roles: [admin, cashier]
       responses:
@@ -1325,7 +1326,8 @@ paths:
       summary: Close the till; its queue goes to the other open tills.
       description: |
         No body. The trolley at the till is still served. 409 when this is the last open till
-        and trolleys queue for it.
+        and trolleys queue for it. Every accepted call is recorded with who made it:
+        `last_change` of the till state.
       operationId: closeTill
       x-roles: [admin, cashier]
       responses:
@@ -1954,9 +1956,16 @@ components:
     MapVersion:
       type: object
       additionalProperties: false
-      required: [version, created_ms, map, trolley_in_effect]
+      required: [version, created_ms, map, actor, trolley_in_effect]
       properties:
         version: { type: integer, minimum: 1, description: "1 for the first map, +1 per PUT." }
+        actor:
+          description: |
+            Who stored this version: the admin (device or cashier login) of the `PUT`, `system`
+            for the seeded demo map; null for versions stored before actors were kept.
+          oneOf:
+            - $ref: "#/components/schemas/Actor"
+            - type: "null"
         created_ms: { type: integer, description: "When it was stored [unix ms]." }
         map:
           description: The map as stored, its `trolley` profile in full (defaults filled in).
@@ -2959,8 +2968,21 @@ components:
         stopped: { type: boolean, description: "Stopped: its device's pose went stale." }
     TillState:
       type: object
-      required: [id, name, open, serving, queue]
+      required: [id, name, open, serving, queue, last_change]
       properties:
+        last_change:
+          description: |
+            The till's latest open or close (`POST /api/v1/tills/{id}/open`, `…/close`) and who
+            did it; null when it was never opened or closed through the API.
+          oneOf:
+            - type: "null"
+            - type: object
+              additionalProperties: false
+              required: [action, actor, at_ms]
+              properties:
+                action: { enum: [open, close] }
+                actor: { $ref: "#/components/schemas/Actor" }
+                at_ms: { type: integer, description: "When [unix ms]." }
         id: { type: integer, minimum: 1 }
         name: { type: string }
         open: { type: boolean }

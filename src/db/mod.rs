@@ -12,6 +12,7 @@ pub mod products;
 pub mod receipts;
 pub mod refunds;
 pub mod stores;
+pub mod tills;
 pub mod trips;
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};

@@ -102,11 +102,18 @@ struct TillState {
     open: bool,
     serving: Option<u32>,
     queue: Vec<QueueItem>,
+    /// Its latest open or close and who did it (`None`: never since the database began).
+    last_change: Option<crate::db::tills::TillChange>,
 }
 
 /// The queue with each trolley's wait: the cashier's work on the trolley being served and on
 /// every trolley ahead (`TILLWAY_MS_PER_LINE`, `TILLWAY_MS_PER_PAYMENT`).
-fn till_state(q: QueueConfig, snap: &FleetSnapshot, t: &TillView) -> TillState {
+fn till_state(
+    q: QueueConfig,
+    snap: &FleetSnapshot,
+    t: &TillView,
+    changes: &[(TillId, crate::db::tills::TillChange)],
+) -> TillState {
     let lines = |n: u32| {
         snap.trolleys
             .iter()
@@ -133,6 +140,10 @@ fn till_state(q: QueueConfig, snap: &FleetSnapshot, t: &TillView) -> TillState {
         open: t.open,
         serving: t.serving,
         queue,
+        last_change: changes
+            .iter()
+            .find(|(id, _)| *id == t.id)
+            .map(|(_, c)| c.clone()),
     }
 }
 
@@ -160,23 +171,29 @@ async fn one_trolley(
 
 async fn list_tills(
     State(live): State<Live>,
+    State(db): State<Db>,
     _staff: Allowed<Staff>,
 ) -> Result<Json<Vec<TillState>>, ApiError> {
     let fleet = live.fleet()?;
     let snap = fleet.snapshot().await?;
     let q = fleet.config().queue;
+    let changes = crate::db::tills::latest(&db).await?;
     Ok(Json(
-        snap.tills.iter().map(|t| till_state(q, &snap, t)).collect(),
+        snap.tills
+            .iter()
+            .map(|t| till_state(q, &snap, t, &changes))
+            .collect(),
     ))
 }
 
-async fn the_till(live: &Live, id: i64) -> Result<TillState, ApiError> {
+async fn the_till(live: &Live, db: &Db, id: i64) -> Result<TillState, ApiError> {
     let fleet = live.fleet()?;
     let snap = fleet.snapshot().await?;
+    let changes = crate::db::tills::latest(db).await?;
     snap.tills
         .iter()
         .find(|t| i64::from(t.id) == id)
-        .map(|t| till_state(fleet.config().queue, &snap, t))
+        .map(|t| till_state(fleet.config().queue, &snap, t, &changes))
         .ok_or_else(|| ApiError::not_found("till", id))
 }
 
@@ -186,10 +203,11 @@ fn till_id(id: i64) -> Result<TillId, ApiError> {
 
 async fn one_till(
     State(live): State<Live>,
+    State(db): State<Db>,
     _staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<TillState>, ApiError> {
-    the_till(&live, id).await.map(Json)
+    the_till(&live, &db, id).await.map(Json)
 }
 
 #[derive(Debug, Serialize)]
@@ -233,12 +251,16 @@ fn moved(r: Vec<Reassignment>) -> Vec<Moved> {
 
 async fn open(
     State(live): State<Live>,
-    _staff: Allowed<Staff>,
+    State(db): State<Db>,
+    State(shop): State<Shop>,
+    State(sessions): State<crate::runtime::sessions::Sessions>,
+    staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<TillChange>, ApiError> {
     let t = till_id(id)?;
-    let r = live.fleet()?.open_till(t).await?;
-    let till = the_till(&live, id).await?;
+    let actor = super::actor::actor_of(&staff.0, &sessions);
+    let r = shop.open_till(t, actor).await?;
+    let till = the_till(&live, &db, id).await?;
     Ok(Json(TillChange {
         till,
         moved: moved(r),
@@ -247,12 +269,16 @@ async fn open(
 
 async fn close(
     State(live): State<Live>,
-    _staff: Allowed<Staff>,
+    State(db): State<Db>,
+    State(shop): State<Shop>,
+    State(sessions): State<crate::runtime::sessions::Sessions>,
+    staff: Allowed<Staff>,
     AppPath(id): AppPath<i64>,
 ) -> Result<Json<TillChange>, ApiError> {
     let t = till_id(id)?;
-    let r = live.fleet()?.close_till(t).await?;
-    let till = the_till(&live, id).await?;
+    let actor = super::actor::actor_of(&staff.0, &sessions);
+    let r = shop.close_till(t, actor).await?;
+    let till = the_till(&live, &db, id).await?;
     Ok(Json(TillChange {
         till,
         moved: moved(r),

@@ -32,6 +32,8 @@ struct MapBody<'a> {
     version: i64,
     created_ms: i64,
     map: &'a StoreMap,
+    /// Who stored this version (`null`: from before actors were recorded).
+    actor: Option<&'a crate::domain::actor::Actor>,
     /// The profile the fleet plans with: `map.trolley` with the settings' overrides.
     trolley_in_effect: &'a TrolleyProfile,
 }
@@ -41,6 +43,7 @@ fn body(c: &CurrentMap) -> Response {
         version: c.stored.version,
         created_ms: c.stored.created_ms,
         map: &c.stored.map,
+        actor: c.stored.actor.as_ref(),
         trolley_in_effect: &c.profile,
     })
     .into_response()
@@ -59,10 +62,12 @@ async fn read(State(map): State<StoreMapHandle>, _auth: Auth) -> Result<Response
 async fn replace(
     State(handle): State<StoreMapHandle>,
     State(db): State<Db>,
-    _admin: Allowed<AdminRole>,
+    State(sessions): State<crate::runtime::sessions::Sessions>,
+    admin: Allowed<AdminRole>,
     AppJson(map): AppJson<StoreMap>,
 ) -> Result<Response, ApiError> {
-    match handle.replace(&db, map).await {
+    let actor = super::actor::actor_of(&admin.0, &sessions);
+    match handle.replace(&db, map, &actor).await {
         Ok(c) => Ok(body(&c)),
         Err(MapUpdateError::Invalid(e)) => Err(ApiError::Invalid(e.to_string())),
         Err(MapUpdateError::Db(e)) => Err(e.into()),

@@ -23,6 +23,7 @@ use tokio::sync::{Mutex, watch};
 
 use crate::db::maps::MapVersion;
 use crate::db::{self, Db};
+use crate::domain::actor::Actor;
 use crate::geometry::store_map::{MapError, PreparedMap, StoreMap, TrolleyProfile};
 use crate::runtime::fleet::{FleetConfig, FleetError, MapState};
 
@@ -76,7 +77,8 @@ impl StoreMapHandle {
             check(&demo, &fleet)
                 .await
                 .map_err(|e| anyhow::anyhow!("the demo store map does not work: {e}"))?;
-            stored = Some(db::maps::insert_next(db, &demo, db::now_ms()).await?);
+            stored =
+                Some(db::maps::insert_next(db, &demo, db::now_ms(), Some(&Actor::System)).await?);
             tracing::info!(map.version = 1, "seeded the demo store map");
         }
         let current = match stored {
@@ -111,11 +113,17 @@ impl StoreMapHandle {
     }
 
     /// Validates `map`, checks that the fleet can plan on it, stores it as the next version
-    /// and makes it current. A refused map changes nothing.
-    pub async fn replace(&self, db: &Db, map: StoreMap) -> Result<Arc<CurrentMap>, MapUpdateError> {
+    /// (recording `actor` as who stored it) and makes it current. A refused map changes
+    /// nothing.
+    pub async fn replace(
+        &self,
+        db: &Db,
+        map: StoreMap,
+        actor: &Actor,
+    ) -> Result<Arc<CurrentMap>, MapUpdateError> {
         let (prepared, profile) = check(&map, &self.fleet).await?;
         let _order = self.write.lock().await;
-        let stored = db::maps::insert_next(db, &map, db::now_ms()).await?;
+        let stored = db::maps::insert_next(db, &map, db::now_ms(), Some(actor)).await?;
         let current = Arc::new(CurrentMap {
             stored,
             prepared,

@@ -64,7 +64,8 @@
 //! # Who did what
 //! Every method that writes a bill event takes its [`Actor`] (the HTTP caller, the trolley's
 //! device, the simulated shoppers and cashier); what the store does on its own (arrival at the
-//! till, a restart's reconciliation) is [`Actor::System`].
+//! till, a restart's reconciliation) is [`Actor::System`]. Till open and close are recorded
+//! here too ([`Shop::open_till`], [`Shop::close_till`], `db::tills`).
 //!
 //! # At the till
 //! [`Shop::cashier_scan`] adds an item the customer brings to the till (a `cashier_scan` in the
@@ -76,11 +77,12 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::db::Db;
+use crate::db::tills::TillAction;
 use crate::domain::actor::Actor;
 use crate::domain::audit::{AgeOutcome, AuditCheck, CountOutcome, Decision};
 use crate::domain::bill::{AgeCheckView, BillError, BillEvent, BillState, CountCheckView, ScanId};
 use crate::domain::money::Minor;
-use crate::domain::till_queue::{QueueError, TillId};
+use crate::domain::till_queue::{QueueError, Reassignment, TillId};
 use crate::domain::trip::TripPhase;
 use crate::runtime::audit::Audits;
 use crate::runtime::bills::{BillAnswer, Bills, Gate, ScanAnswer, WriterError};
@@ -670,6 +672,28 @@ impl Shop {
         } else {
             Gate::None
         }
+    }
+
+    /// A cashier (`actor`) opens till `t` (the back of longer queues may move over); recorded
+    /// with its actor once the fleet has done it.
+    pub async fn open_till(&self, t: TillId, actor: Actor) -> Result<Vec<Reassignment>, ShopError> {
+        let moved = self.live.fleet()?.open_till(t).await?;
+        crate::db::tills::record(&self.db, t, TillAction::Open, &actor, crate::db::now_ms())
+            .await?;
+        Ok(moved)
+    }
+
+    /// A cashier (`actor`) closes till `t` (its queue goes to the others); recorded with its
+    /// actor once the fleet has done it.
+    pub async fn close_till(
+        &self,
+        t: TillId,
+        actor: Actor,
+    ) -> Result<Vec<Reassignment>, ShopError> {
+        let moved = self.live.fleet()?.close_till(t).await?;
+        crate::db::tills::record(&self.db, t, TillAction::Close, &actor, crate::db::now_ms())
+            .await?;
+        Ok(moved)
     }
 }
 

@@ -1,6 +1,6 @@
 //! At the till (issue 13): items the customer brings to the till (cashier scans, idempotent
 //! across a restart), the age check confirmed before payment (refused, voided, accepted), and
-//! who did what in the bill log.
+//! who did what: the bill log's actors, till open and close, map versions.
 
 use std::time::{Duration, Instant};
 
@@ -14,6 +14,7 @@ on_both!(
     issue_13_a_cashier_scan_is_added_once_also_across_a_restart,
     issue_13_payment_waits_for_an_ok_age_check_raised_by_a_cashier_scan,
     issue_13_a_refused_age_check_needs_the_lines_voided_and_voiding_clears_it,
+    issue_13_till_open_and_close_and_map_versions_record_who_did_them,
 );
 
 /// Fast simulated time, so a trolley reaches its till within seconds.
@@ -310,4 +311,62 @@ async fn issue_13_a_refused_age_check_needs_the_lines_voided_and_voiding_clears_
     assert!(bill(&app, 2).await.get("min_age").is_none());
     let paid = pay(&app, 2, "p-2").await;
     assert_eq!(paid.status, 201, "{}", paid.text);
+}
+
+async fn till_change(app: &TestApp, id: u32) -> Value {
+    let r = app
+        .get(&format!("/api/v1/tills/{id}"), &app.cashier())
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    r.body["last_change"].clone()
+}
+
+async fn issue_13_till_open_and_close_and_map_versions_record_who_did_them(app: TestApp) {
+    assert!(till_change(&app, 3).await.is_null());
+    let r = post_empty(&app, "/api/v1/tills/3/close", &app.cashier()).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    assert_eq!(r.body["till"]["last_change"]["action"], "close");
+    let closed = till_change(&app, 3).await;
+    assert_eq!(closed["action"], "close");
+    assert_eq!(closed["actor"]["kind"], "device");
+    assert_eq!(closed["actor"]["role"], "cashier");
+    let session = crate::sessions::login(&app).await;
+    let (username, _) = crate::sessions::demo_login(&app);
+    let r = post_empty(&app, "/api/v1/tills/2/close", &session).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let r = post_empty(&app, "/api/v1/tills/2/open", &session).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+
+    let map = app.get("/api/v1/map", &app.admin()).await;
+    assert_eq!(map.body["version"], 1);
+    assert_eq!(map.body["actor"], json!({"kind": "system"}));
+    let r = app
+        .call(
+            "PUT",
+            "/api/v1/map",
+            Some(&app.admin()),
+            Some(map.body["map"].clone()),
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    assert_eq!(r.body["version"], 2);
+    assert_eq!(r.body["actor"]["role"], "admin");
+
+    // Kept in the database: the same after a restart.
+    let db = app.stop().await;
+    let app = TestApp::start_on(db, &[]).await;
+    assert_eq!(till_change(&app, 3).await, closed);
+    let opened = till_change(&app, 2).await;
+    assert_eq!(opened["action"], "open");
+    assert_eq!(
+        opened["actor"],
+        json!({"kind": "cashier", "username": username})
+    );
+    let all = app.get("/api/v1/tills", &app.cashier()).await;
+    assert_eq!(all.status, 200, "{}", all.text);
+    assert!(all.body[0]["last_change"].is_null(), "{}", all.text);
+    let map = app.get("/api/v1/map", &app.admin()).await;
+    assert_eq!(map.body["version"], 2);
+    assert_eq!(map.body["actor"]["kind"], "device");
+    assert_eq!(map.body["actor"]["role"], "admin");
 }
