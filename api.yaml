@@ -821,8 +821,37 @@ paths:
         at the till. Each entry names its `actor`: the scanner's or trolley's device by id and
         role, the cashier by username (a password login) or device, `system` for what the store
         did itself (arrival at the till). No bill since the last payment: `bill_id` null, no
-        entries (the paid bill's payment and its actor: `GET /api/v1/bills/{id}`).
+        entries (the paid bill's whole log, its payment and who took it: `GET
+        /api/v1/bills/{id}/log`).
       operationId: getBillLog
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The log.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/BillLog" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/bills/{id}/log:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: Bill id.
+        schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+    get:
+      tags: [cashier]
+      summary: The log of a bill by id, also a paid or abandoned one (staff).
+      description: |
+        The same entries as `GET /api/v1/trolleys/{n}/bill/log`, each with its `actor`, for any
+        bill: after payment too, so the `paid` entry and who took it are there. 404 for an
+        unknown bill.
+      operationId: getBillLogById
       x-roles: [admin, cashier]
       responses:
         "200":

@@ -136,6 +136,25 @@ pub async fn current_log(
     Ok(Some((row, events)))
 }
 
+/// A bill by id (paid or not) with its JSON events and who did each, as [`current_log`].
+pub async fn log_by_id(
+    db: &Db,
+    id: i64,
+) -> Result<Option<(BillRow, Vec<(String, Option<String>)>)>, sqlx::Error> {
+    let Some(row): Option<BillRow> = sqlx::query_as(BY_ID)
+        .bind(id)
+        .fetch_optional(db.pool())
+        .await?
+    else {
+        return Ok(None);
+    };
+    let events: Vec<(String, Option<String>)> = sqlx::query_as(EVENTS_WITH_ACTORS)
+        .bind(row.id)
+        .fetch_all(db.pool())
+        .await?;
+    Ok(Some((row, events)))
+}
+
 /// Writes one batch — new bills, appended events, state changes, a sale receipt for each
 /// payment — in ONE transaction.
 /// Returns only after the commit did (on SQLite with `synchronous=FULL`: after the fsync).

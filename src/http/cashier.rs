@@ -14,7 +14,7 @@ use tower_http::services::{ServeDir, ServeFile};
 use tower_http::set_header::SetResponseHeader;
 
 use super::auth::{Allowed, Planners, TrolleyAccess};
-use super::extract::AppJson;
+use super::extract::{AppJson, AppPath};
 use crate::db::Db;
 use crate::geometry::Real;
 use crate::http::error::ApiError;
@@ -27,6 +27,7 @@ use crate::runtime::shop::{ConfirmAnswer, ConfirmRequest, ReturnAnswer, Shop};
 use crate::state::AppState;
 
 /// `/api/v1/trolleys/{n}/audit`, `…/audit/confirm`, `/api/v1/trolleys/{n}/bill/log`,
+/// `/api/v1/bills/{id}/log`,
 /// `/api/v1/trolleys/{n}/bill/cashier-voids`, `…/bill/cashier-scans`,
 /// `/api/v1/trolleys/{n}/return`, `/api/v1/people`, and the page `/display`.
 pub fn router() -> Router<AppState> {
@@ -38,6 +39,7 @@ pub fn router() -> Router<AppState> {
             post(cashier_scan),
         )
         .route("/api/v1/trolleys/{n}/bill/log", get(log))
+        .route("/api/v1/bills/{id}/log", get(bill_log))
         .route(
             "/api/v1/trolleys/{n}/bill/cashier-voids",
             post(cashier_void),
@@ -140,6 +142,21 @@ async fn log(
     access: TrolleyAccess<Cashiers>,
 ) -> Result<Json<BillLog>, ApiError> {
     Ok(Json(audits.log(&db, access.trolley).await?))
+}
+
+/// The log of a bill by id, also a paid or abandoned one: who scanned, checked and took the
+/// payment.
+async fn bill_log(
+    State(audits): State<Audits>,
+    State(db): State<Db>,
+    _who: Allowed<Cashiers>,
+    AppPath(id): AppPath<i64>,
+) -> Result<Json<BillLog>, ApiError> {
+    audits
+        .bill_log(&db, id)
+        .await?
+        .map(Json)
+        .ok_or_else(|| ApiError::not_found("bill", id))
 }
 
 /// A person on the floor as the map draws them (here and in the dashboard's `people` message).

@@ -296,25 +296,15 @@ impl Audits {
                 entries: Vec::new(),
             });
         };
-        let mut entries = Vec::with_capacity(events.len());
-        for (seq, (text, actor)) in events.iter().enumerate() {
-            let unreadable = |source| AuditError::UnreadableEntry {
-                bill: row.id,
-                source,
-            };
-            let e: BillEvent = serde_json::from_str(text).map_err(unreadable)?;
-            let actor = actor
-                .as_deref()
-                .map(serde_json::from_str::<Actor>)
-                .transpose()
-                .map_err(unreadable)?;
-            entries.push(LogEntry::new(seq, &e, actor));
+        read_log(row, &events)
+    }
+
+    /// The log of bill `id`, also a paid or abandoned one (`None`: no such bill).
+    pub async fn bill_log(&self, db: &Db, id: i64) -> Result<Option<BillLog>, AuditError> {
+        match db::bills::log_by_id(db, id).await? {
+            Some((row, events)) => read_log(row, &events).map(Some),
+            None => Ok(None),
         }
-        Ok(BillLog {
-            trolley,
-            bill_id: Some(row.id),
-            entries,
-        })
     }
 
     /// The audit of `trolley`'s current bill.
@@ -339,4 +329,30 @@ impl Audits {
             unknown_scans: facts.unknown_scans,
         })
     }
+}
+
+/// The log of bill `row` from its rows (event JSON, actor JSON), in order.
+fn read_log(
+    row: db::bills::BillRow,
+    events: &[(String, Option<String>)],
+) -> Result<BillLog, AuditError> {
+    let mut entries = Vec::with_capacity(events.len());
+    for (seq, (text, actor)) in events.iter().enumerate() {
+        let unreadable = |source| AuditError::UnreadableEntry {
+            bill: row.id,
+            source,
+        };
+        let e: BillEvent = serde_json::from_str(text).map_err(unreadable)?;
+        let actor = actor
+            .as_deref()
+            .map(serde_json::from_str::<Actor>)
+            .transpose()
+            .map_err(unreadable)?;
+        entries.push(LogEntry::new(seq, &e, actor));
+    }
+    Ok(BillLog {
+        trolley: row.trolley,
+        bill_id: Some(row.id),
+        entries,
+    })
 }

@@ -269,6 +269,27 @@ async fn issue_13_payment_waits_for_an_ok_age_check_raised_by_a_cashier_scan(app
     let stored = app.get(&format!("/api/v1/bills/{id}"), &app.admin()).await;
     assert_eq!(stored.body["payment"]["actor"]["role"], "cashier");
     assert_eq!(stored.body["age_check"]["min_age"], 18);
+    // The paid bill's whole log, with who took the payment.
+    let r = app
+        .get(&format!("/api/v1/bills/{id}/log"), &app.cashier())
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let paid_entry = r.body["entries"]
+        .as_array()
+        .unwrap()
+        .last()
+        .unwrap()
+        .clone();
+    assert_eq!(paid_entry["type"], "paid");
+    assert_eq!(paid_entry["actor"]["kind"], "device");
+    assert_eq!(paid_entry["actor"]["role"], "cashier");
+    assert_eq!(r.body["entries"][0]["actor"], entries[0]["actor"]);
+    let r = app.get("/api/v1/bills/99999/log", &app.cashier()).await;
+    assert_eq!(r.status, 404);
+    let r = app
+        .get(&format!("/api/v1/bills/{id}/log"), &app.scanner(1))
+        .await;
+    assert_eq!(r.status, 403);
 }
 
 async fn issue_13_a_refused_age_check_needs_the_lines_voided_and_voiding_clears_it(app: TestApp) {
