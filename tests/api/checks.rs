@@ -132,10 +132,14 @@ async fn to_the_till(app: &TestApp, n: i64) {
 }
 
 async fn pay(app: &TestApp, n: i64, id: &str) -> Reply {
+    pay_as(app, n, id, &app.cashier()).await
+}
+
+async fn pay_as(app: &TestApp, n: i64, id: &str, token: &str) -> Reply {
     let total = bill(app, n).await["total_minor"].as_i64().unwrap();
     app.post(
         "/api/v1/tills/1/payments",
-        &app.cashier(),
+        token,
         json!({"trolley": n, "method": "card", "amount_minor": total, "payment_id": id}),
     )
     .await
@@ -330,8 +334,28 @@ async fn issue_13_a_refused_age_check_needs_the_lines_voided_and_voiding_clears_
         .await;
     assert_eq!(r.status, 201, "{}", r.text);
     assert!(bill(&app, 2).await.get("min_age").is_none());
-    let paid = pay(&app, 2, "p-2").await;
+    let session = crate::sessions::login(&app).await;
+    let (username, _) = crate::sessions::demo_login(&app);
+    let paid = pay_as(&app, 2, "p-2", &session).await;
     assert_eq!(paid.status, 201, "{}", paid.text);
+
+    // The day's report still groups by who took the payment: the cashier by username, with the
+    // cashier void counted.
+    let day = jiff::Timestamp::now()
+        .to_zoned_datetime(app.state.config.store.time_zone.clone())
+        .date()
+        .to_string();
+    let r = app
+        .get(&format!("/api/v1/reports/day?date={day}"), &app.admin())
+        .await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    let rows = r.body["cashiers"].as_array().unwrap();
+    let mine = rows
+        .iter()
+        .find(|c| c["cashier"] == username.as_str())
+        .unwrap_or_else(|| panic!("no row for {username}: {}", r.text));
+    assert_eq!(mine["bills"], 1, "{}", r.text);
+    assert_eq!(r.body["cashier_voids"], 1, "{}", r.text);
 }
 
 async fn till_change(app: &TestApp, id: u32) -> Value {
