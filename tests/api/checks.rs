@@ -241,6 +241,10 @@ async fn issue_13_payment_waits_for_an_ok_age_check_raised_by_a_cashier_scan(app
     assert_eq!(repeat.status, 200, "{}", repeat.text);
     assert_eq!(repeat.body["already_confirmed"], true);
     assert_eq!(bill(&app, 1).await["age_check"]["outcome"], "ok");
+    // Kept across a restart: the confirmation is in the bill's log, replayed at start.
+    let db = app.stop().await;
+    let app = TestApp::start_on(db, FAST).await;
+    assert_eq!(bill(&app, 1).await["age_check"]["outcome"], "ok");
 
     // The log names who did each entry: the scanner's device, the system at the till, the
     // cashier by username.
