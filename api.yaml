@@ -2856,8 +2856,31 @@ components:
     Audit:
       type: object
       additionalProperties: false
-      required: [trolley, bill_id, decision, reasons, customer_voids, unknown_scans]
+      required: [trolley, bill_id, decision, reasons, customer_voids, unknown_scans, payable]
       properties:
+        payable:
+          type: boolean
+          description: |
+            Whether the age check lets the bill be paid now: no age-limited line, or an `ok`
+            age check confirmed for at least `min_age` (always true when the rules check no
+            ages). What the cashier confirmed is in `age_check` and `count_check`.
+        age_check:
+          description: The age check the cashier confirmed (`POST /api/v1/trolleys/{n}/audit/confirm`).
+          type: object
+          additionalProperties: false
+          required: [min_age, id_seen, outcome]
+          properties:
+            min_age: { type: integer, minimum: 1, maximum: 255 }
+            id_seen: { type: boolean }
+            outcome: { enum: [ok, refused] }
+        count_check:
+          description: The item count the cashier confirmed.
+          type: object
+          additionalProperties: false
+          required: [items_counted, outcome]
+          properties:
+            items_counted: { type: integer, minimum: 1 }
+            outcome: { enum: [ok, mismatch] }
         trolley: { type: integer }
         bill_id: { type: [integer, "null"] }
         decision: { type: string, enum: [ready, partial, age_check] }

@@ -19,7 +19,7 @@ use tokio_util::task::TaskTracker;
 use crate::db::{self, Db};
 use crate::domain::actor::Actor;
 use crate::domain::audit::{AgeOutcome, Audit, AuditCheck, AuditFacts, AuditRules, decide};
-use crate::domain::bill::{Amount, BillEvent, BillState};
+use crate::domain::bill::{AgeCheckView, Amount, BillEvent, BillState, CountCheckView};
 use crate::domain::money::Minor;
 use crate::runtime::bills::{Bills, WriterError};
 use crate::runtime::events::{Event, EventHub};
@@ -65,6 +65,14 @@ pub struct AuditAnswer {
     pub customer_voids: u32,
     /// Unknown-code scans refused on this bill.
     pub unknown_scans: u32,
+    /// The age check the cashier confirmed, if any (`POST …/audit/confirm`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub age_check: Option<AgeCheckView>,
+    /// The item count the cashier confirmed, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub count_check: Option<CountCheckView>,
+    /// Whether the age check lets the bill be paid (always, when the rules check no ages).
+    pub payable: bool,
 }
 
 /// One entry of a bill's log as the dashboard shows it.
@@ -327,6 +335,9 @@ impl Audits {
             audit: decide(&self.rules, &bill.view.lines, facts),
             customer_voids: facts.customer_voids,
             unknown_scans: facts.unknown_scans,
+            age_check: bill.view.age_check,
+            count_check: bill.view.count_check,
+            payable: !self.rules.age_check || bill.view.age_gate().is_ok(),
         })
     }
 }

@@ -216,6 +216,7 @@ async fn issue_13_payment_waits_for_an_ok_age_check_raised_by_a_cashier_scan(app
     assert_eq!(r.status, 201, "{}", r.text);
     let audit = app.get("/api/v1/trolleys/1/audit", &app.cashier()).await;
     assert_eq!(audit.body["decision"], "age_check", "{}", audit.text);
+    assert_eq!(audit.body["payable"], false, "{}", audit.text);
 
     let refused = pay(&app, 1, "p-1").await;
     assert_eq!(refused.status, 409, "{}", refused.text);
@@ -241,6 +242,9 @@ async fn issue_13_payment_waits_for_an_ok_age_check_raised_by_a_cashier_scan(app
     assert_eq!(repeat.status, 200, "{}", repeat.text);
     assert_eq!(repeat.body["already_confirmed"], true);
     assert_eq!(bill(&app, 1).await["age_check"]["outcome"], "ok");
+    let audit = app.get("/api/v1/trolleys/1/audit", &app.cashier()).await;
+    assert_eq!(audit.body["payable"], true, "{}", audit.text);
+    assert_eq!(audit.body["age_check"]["outcome"], "ok", "{}", audit.text);
     // Kept across a restart: the confirmation is in the bill's log, replayed at start.
     let db = app.stop().await;
     let app = TestApp::start_on(db, FAST).await;
