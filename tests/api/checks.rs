@@ -227,6 +227,10 @@ async fn issue_13_payment_waits_for_an_ok_age_check_raised_by_a_cashier_scan(app
     );
     let no_id = json!({"check": "age_check", "id_seen": false, "outcome": "ok"});
     assert_eq!(confirm(&app, 1, &session, no_id).await.status, 422);
+    // Nothing about the document itself is taken, so nothing of it can be kept.
+    let with_year = json!({"check": "age_check", "id_seen": true, "outcome": "ok",
+                           "birth_year": 1990, "document": "passport"});
+    assert_eq!(confirm(&app, 1, &session, with_year).await.status, 422);
     // A scanner cannot confirm.
     let r = confirm(&app, 1, &app.scanner(1), age_ok.clone()).await;
     assert_eq!(r.status, 403);
