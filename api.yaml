@@ -816,9 +816,42 @@ paths:
       summary: The scan and void log of this trolley's current bill.
       description: |
         Every committed entry of the current (unpaid) bill in order: scans with their code,
-        product and amount, customer voids, checkout, cashier voids and reopens with their
-        reason, arrival at the till. No bill since the last payment: `bill_id` null, no entries.
+        product and amount, customer voids, checkout and its cancel, cashier scans, cashier
+        voids and reopens with their reason, audit confirmations with what was checked, arrival
+        at the till. Each entry names its `actor`: the scanner's or trolley's device by id and
+        role, the cashier by username (a password login) or device, `system` for what the store
+        did itself (arrival at the till). No bill since the last payment: `bill_id` null, no
+        entries (the paid bill's whole log, its payment and who took it: `GET
+        /api/v1/bills/{id}/log`).
       operationId: getBillLog
+      x-roles: [admin, cashier]
+      responses:
+        "200":
+          description: The log.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/BillLog" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/bills/{id}/log:
+    parameters:
+      - name: id
+        in: path
+        required: true
+        description: Bill id.
+        schema: { type: integer, minimum: 1, maximum: 9223372036854775807 }
+    get:
+      tags: [cashier]
+      summary: The log of a bill by id, also a paid or abandoned one (staff).
+      description: |
+        The same entries as `GET /api/v1/trolleys/{n}/bill/log`, each with its `actor`, for any
+        bill: after payment too, so the `paid` entry and who took it are there. 404 for an
+        unknown bill.
+      operationId: getBillLogById
       x-roles: [admin, cashier]
       responses:
         "200":
@@ -863,6 +896,107 @@ paths:
           content:
             application/json:
               schema: { $ref: "#/components/schemas/ScanResult" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/trolleys/{n}/bill/cashier-scans:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [cashier]
+      summary: A cashier adds an item the customer brings to the till.
+      description: |
+        Only while the bill is `submitted` (checked out: the trolley drives to its till or
+        queues) or `at_till` (the trolley is at its till), as a cashier void; on an `open`,
+        `paid` or `abandoned` bill it is 409 (a trolley with nothing scanned has an open bill).
+        The item is looked up and priced as a scan (unknown code 404 or 422 as for scans, a
+        product not on sale 422) and merges into the bill's lines like one; the bill's state
+        stays. It appears in the bill log as `cashier_scan` with the cashier as its actor, and
+        it goes through the audit like any line: an age-limited item asks for an age check
+        (again, when its age limit is higher than the one confirmed) before payment.
+        Idempotent on `scan_id` like a scan, also across a restart: the same request again
+        answers the first answer and adds nothing; a `scan_id` already used on this bill for
+        something else (a customer's scan or void, another code or quantity) is 409.
+      operationId: cashierScan
+      x-roles: [admin, cashier]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [scan_id, code]
+              properties:
+                scan_id: { $ref: "#/components/schemas/ScanId" }
+                code: { type: string, maxLength: 32 }
+                quantity:
+                  type: integer
+                  minimum: 1
+                  maximum: 99
+                  default: 1
+                  description: Units of a piece-priced product; must be 1 for labelled items.
+      responses:
+        "201":
+          description: Added (or the first answer to this `scan_id`).
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/ScanResult" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthorized" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "404": { $ref: "#/components/responses/NotFound" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "413": { $ref: "#/components/responses/TooLarge" }
+        "415": { $ref: "#/components/responses/UnsupportedMediaType" }
+        "422": { $ref: "#/components/responses/Invalid" }
+        "429": { $ref: "#/components/responses/TooManyRequests" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/trolleys/{n}/audit/confirm:
+    parameters:
+      - $ref: "#/components/parameters/Trolley"
+    post:
+      tags: [cashier]
+      summary: The cashier records what they checked (an age check, an item count).
+      description: |
+        Only while the bill is `submitted` or `at_till` (else 409). Recorded in the bill log as
+        `audit_confirm` with the cashier as its actor, and in the bill (`age_check`,
+        `count_check`).
+
+        `age_check`: whether an ID was seen and the decision; it is for the bill's highest age
+        limit now (`min_age` in the answer). The kind of document and the birth date are
+        neither asked for nor kept. `ok` needs `id_seen: true` (422). A bill without an
+        age-limited line has nothing to check (409). A `refused` check is final for the bill:
+        a later `ok` is 409, and the age-limited lines must be voided (cashier voids) before
+        payment; an `ok` may still become `refused`.
+
+        `partial`: the items counted (1 to the bill's item count, else 422) and whether they
+        matched the bill (`ok`) or not (`mismatch`: correct the bill with cashier scans and
+        voids). An `age_check` decision that asks for `items` besides is confirmed twice.
+
+        Under the default audit rules a bill with `min_age` is paid (`POST
+        /api/v1/tills/{id}/payments`) only after an `ok` age check for at least that age
+        (409 until then). The same confirmation again changes nothing (`already_confirmed`).
+      operationId: confirmAudit
+      x-roles: [admin, cashier]
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/AuditConfirmRequest" }
+      responses:
+        "200":
+          description: Recorded (or the same confirmation again).
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/AuditConfirmation" }
         "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthorized" }
         "403": { $ref: "#/components/responses/Forbidden" }
@@ -1195,7 +1329,9 @@ paths:
     post:
       tags: [live]
       summary: Open the till; the back of longer queues may move over to it.
-      description: No body. Opening an open till changes nothing (200, `moved` empty).
+      description: |
+        No body. Opening an open till changes nothing (200, `moved` empty). Every accepted call
+        is recorded with who made it: `last_change` of the till state.
       operationId: openTill
       x-roles: [admin, cashier]
       responses:
@@ -1219,7 +1355,8 @@ paths:
       summary: Close the till; its queue goes to the other open tills.
       description: |
         No body. The trolley at the till is still served. 409 when this is the last open till
-        and trolleys queue for it.
+        and trolleys queue for it. Every accepted call is recorded with who made it:
+        `last_change` of the till state.
       operationId: closeTill
       x-roles: [admin, cashier]
       responses:
@@ -1246,8 +1383,13 @@ paths:
         restart) answers the first payment (201) and pays nothing twice; the same id for another
         trolley or till is 409. The amount must equal the bill's total (422); cash with
         `tendered_minor` below the amount is 422, `tendered_minor` on a card payment is 422.
-        The trolley must be at this till (409). The payment is durable before the answer; then
-        the trolley leaves for the pickup bay.
+        The trolley must be at this till (409). A bill with an age-limited line (`min_age`) is
+        409 until the cashier confirmed an `ok` age check for at least that age (`POST
+        /api/v1/trolleys/{n}/audit/confirm`; the detail says so), and after a `refused` one
+        until the age-limited lines are voided (the detail names them); voiding every
+        age-limited line (cashier voids) clears the need. (Off with the audit rule
+        `age_check: false`.) The payment records who took it (`actor`). The payment is durable
+        before the answer; then the trolley leaves for the pickup bay.
       operationId: takePayment
       x-roles: [admin, cashier]
       requestBody:
@@ -1843,9 +1985,16 @@ components:
     MapVersion:
       type: object
       additionalProperties: false
-      required: [version, created_ms, map, trolley_in_effect]
+      required: [version, created_ms, map, actor, trolley_in_effect]
       properties:
         version: { type: integer, minimum: 1, description: "1 for the first map, +1 per PUT." }
+        actor:
+          description: |
+            Who stored this version: the admin (device or cashier login) of the `PUT`, `system`
+            for the seeded demo map; null for versions stored before actors were kept.
+          oneOf:
+            - $ref: "#/components/schemas/Actor"
+            - type: "null"
         created_ms: { type: integer, description: "When it was stored [unix ms]." }
         map:
           description: The map as stored, its `trolley` profile in full (defaults filled in).
@@ -2208,6 +2357,25 @@ components:
             amount_minor: { type: integer }
             method: { type: string }
             actor: { $ref: "#/components/schemas/Actor" }
+        age_check:
+          description: |
+            The latest age check the cashier confirmed (`POST /api/v1/trolleys/{n}/audit/confirm`).
+            A bill with `min_age` is paid only after an `ok` one for at least that age.
+          type: object
+          additionalProperties: false
+          required: [min_age, id_seen, outcome]
+          properties:
+            min_age: { type: integer, minimum: 1, maximum: 255, description: "The age limit it was for." }
+            id_seen: { type: boolean }
+            outcome: { enum: [ok, refused] }
+        count_check:
+          description: The latest item count the cashier confirmed.
+          type: object
+          additionalProperties: false
+          required: [items_counted, outcome]
+          properties:
+            items_counted: { type: integer, minimum: 1 }
+            outcome: { enum: [ok, mismatch] }
     Checkout:
       type: object
       additionalProperties: false
@@ -2688,8 +2856,31 @@ components:
     Audit:
       type: object
       additionalProperties: false
-      required: [trolley, bill_id, decision, reasons, customer_voids, unknown_scans]
+      required: [trolley, bill_id, decision, reasons, customer_voids, unknown_scans, payable]
       properties:
+        payable:
+          type: boolean
+          description: |
+            Whether the age check lets the bill be paid now: no age-limited line, or an `ok`
+            age check confirmed for at least `min_age` (always true when the rules check no
+            ages). What the cashier confirmed is in `age_check` and `count_check`.
+        age_check:
+          description: The age check the cashier confirmed (`POST /api/v1/trolleys/{n}/audit/confirm`).
+          type: object
+          additionalProperties: false
+          required: [min_age, id_seen, outcome]
+          properties:
+            min_age: { type: integer, minimum: 1, maximum: 255 }
+            id_seen: { type: boolean }
+            outcome: { enum: [ok, refused] }
+        count_check:
+          description: The item count the cashier confirmed.
+          type: object
+          additionalProperties: false
+          required: [items_counted, outcome]
+          properties:
+            items_counted: { type: integer, minimum: 1 }
+            outcome: { enum: [ok, mismatch] }
         trolley: { type: integer }
         bill_id: { type: [integer, "null"] }
         decision: { type: string, enum: [ready, partial, age_check] }
@@ -2719,10 +2910,23 @@ components:
           items:
             type: object
             additionalProperties: false
-            required: [seq, type]
+            required: [seq, type, actor]
             properties:
               seq: { type: integer, minimum: 0 }
-              type: { type: string, enum: [scan, void, submit, cancel_checkout, reopen, cashier_void, at_till, paid, abandon] }
+              type: { type: string, enum: [scan, void, submit, cancel_checkout, reopen, cashier_void, cashier_scan, audit_confirm, at_till, paid, abandon] }
+              actor:
+                description: |
+                  Who made the entry: the scanner's device (`{"kind":"device","device_id":7,"role":"scanner"}`),
+                  the cashier by username, the trolley's device for its buttons, `system` for
+                  the arrival at the till. Null on entries written before actors were kept.
+                oneOf:
+                  - $ref: "#/components/schemas/Actor"
+                  - type: "null"
+              check: { enum: [age_check, partial], description: "audit_confirm: what was checked." }
+              min_age: { type: integer, minimum: 1, maximum: 255, description: "audit_confirm age_check: the age limit checked." }
+              id_seen: { type: boolean, description: "audit_confirm age_check: whether an ID was seen." }
+              items_counted: { type: integer, minimum: 1, description: "audit_confirm partial: items counted." }
+              outcome: { enum: [ok, refused, mismatch], description: "audit_confirm: refused (age_check), mismatch (partial)." }
               scan_id: { $ref: "#/components/schemas/ScanId" }
               code: { type: string, description: "The code as read, GTIN-14." }
               name: { type: string }
@@ -2816,8 +3020,21 @@ components:
         stopped: { type: boolean, description: "Stopped: its device's pose went stale." }
     TillState:
       type: object
-      required: [id, name, open, serving, queue]
+      required: [id, name, open, serving, queue, last_change]
       properties:
+        last_change:
+          description: |
+            The till's latest open or close (`POST /api/v1/tills/{id}/open`, `…/close`) and who
+            did it; null when it was never opened or closed through the API.
+          oneOf:
+            - type: "null"
+            - type: object
+              additionalProperties: false
+              required: [action, actor, at_ms]
+              properties:
+                action: { enum: [open, close] }
+                actor: { $ref: "#/components/schemas/Actor" }
+                at_ms: { type: integer, description: "When [unix ms]." }
         id: { type: integer, minimum: 1 }
         name: { type: string }
         open: { type: boolean }
@@ -2876,7 +3093,11 @@ components:
         change_minor: { type: integer, minimum: 0 }
         bill_id: { type: integer, description: "GET /api/v1/bills/{id} for the receipt." }
     Actor:
-      description: Who did it (`receipt`'s cashier); absent on records made before it was kept.
+      description: |
+        Who did it: a cashier logged in by username, a device token by id and role, the demo's
+        simulated cashier or shoppers, or the system. Recorded with every bill event, payment,
+        refund, till open or close and map version; absent (or null) on records made before it
+        was kept.
       oneOf:
         - type: object
           additionalProperties: false
@@ -2896,6 +3117,65 @@ components:
           required: [kind]
           properties:
             kind: { const: simulated, description: "The demo's simulated cashier." }
+        - type: object
+          additionalProperties: false
+          required: [kind]
+          properties:
+            kind: { const: simulated_shopper, description: "The demo's simulated shoppers' scanners." }
+        - type: object
+          additionalProperties: false
+          required: [kind]
+          properties:
+            kind:
+              const: system
+              description: |
+                The store system on its own, never a person: a trolley arriving at its till
+                (`at_till`), a restart finishing what a crash cut off, the seeded demo map.
+    AuditConfirmRequest:
+      description: What the cashier checked, tagged by `check`.
+      oneOf:
+        - type: object
+          additionalProperties: false
+          required: [check, id_seen, outcome]
+          properties:
+            check: { const: age_check }
+            id_seen: { type: boolean, description: "An ID was seen (`ok` needs one)." }
+            outcome: { enum: [ok, refused] }
+        - type: object
+          additionalProperties: false
+          required: [check, items_counted, outcome]
+          properties:
+            check: { const: partial }
+            items_counted: { type: integer, minimum: 1, maximum: 4294967295 }
+            outcome: { enum: [ok, mismatch] }
+    AuditConfirmation:
+      type: object
+      additionalProperties: false
+      required: [trolley, bill_id, check, already_confirmed, payable]
+      properties:
+        trolley: { type: integer }
+        bill_id: { type: [integer, "null"] }
+        check:
+          description: What was recorded; an age check with the age limit it was for.
+          oneOf:
+            - type: object
+              additionalProperties: false
+              required: [check, min_age, id_seen, outcome]
+              properties:
+                check: { const: age_check }
+                min_age: { type: integer, minimum: 1, maximum: 255 }
+                id_seen: { type: boolean }
+                outcome: { enum: [ok, refused] }
+            - type: object
+              additionalProperties: false
+              required: [check, items_counted, outcome]
+              properties:
+                check: { const: partial }
+                items_counted: { type: integer, minimum: 1 }
+                outcome: { enum: [ok, mismatch] }
+        already_confirmed: { type: boolean, description: "The same confirmation was recorded before; nothing changed." }
+        payable: { type: boolean, description: "Whether the age check lets the bill be paid now." }
+        payment_refused: { type: string, description: "Why not: the payment's 409 detail." }
     # --- Refunds (issue 13).
     RefundRequest:
       type: object
