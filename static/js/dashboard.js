@@ -527,6 +527,17 @@ async function refreshBillDialog() {
   renderBill(n, bill.value, log.status === 'fulfilled' ? log.value : null);
 }
 
+/** Who did a logged act, as the receipts name them (`domain::actor`). */
+function actorName(a) {
+  if (!a) return '';
+  if (a.kind === 'cashier') return a.username;
+  if (a.kind === 'device') return `${a.role} device ${a.device_id}`;
+  if (a.kind === 'simulated') return 'simulated cashier';
+  if (a.kind === 'simulated_shopper') return 'simulated shopper';
+  if (a.kind === 'system') return 'system';
+  return a.kind || '';
+}
+
 function lineAmount(l) {
   if (l.weight_g != null) return `${(l.weight_g / 1000).toFixed(3)} kg`;
   return `${l.quantity} ×`;
@@ -583,7 +594,8 @@ function renderBill(n, bill, log) {
         el('td', { text: e.type.replace('_', ' ') }),
         el('td', { text: e.name || e.code || (e.line != null ? `line ${e.line}` : '') }),
         el('td', { class: 'num', text: e.quantity != null ? `${e.quantity} ×` : e.weight_g != null ? `${e.weight_g} g` : '' }),
-        el('td', { text: e.reason || '' })))))));
+        el('td', { text: e.reason || '' }),
+        el('td', { class: 'actor', text: actorName(e.actor) })))))));
   }
   body.push(el('table', { class: 'vat' },
     el('thead', {}, el('tr', {}, el('th', { text: 'VAT' }), el('th', { class: 'num', text: 'Net' }),
@@ -603,10 +615,21 @@ function renderBill(n, bill, log) {
     type: 'button', 'data-action': 'call', disabled: !(t.till && atTill), onclick: () => callCustomer(n, t.till),
     text: 'Call customer',
   }));
+  const checking = bill.state === 'submitted' || bill.state === 'at_till';
+  if (a && checking) actions.push(...auditActions(n, a, bill));
+  const ageOk = !a || a.payable !== false;
   actions.push(el('button', {
-    type: 'button', class: 'primary', 'data-action': 'pay', disabled: !(bill.state === 'at_till' && t.till != null),
+    type: 'button', class: 'primary', 'data-action': 'pay', disabled: !(bill.state === 'at_till' && t.till != null && ageOk),
     onclick: () => takePayment(n, t.till, bill), text: `Take payment · ${money(bill.total_minor, cur)}`,
   }));
+  if (a && checking && !ageOk) {
+    actions.push(el('span', {
+      class: 'hint',
+      text: a.age_check && a.age_check.outcome === 'refused'
+        ? 'Sale refused: void the age-limited lines to take payment.'
+        : `Check the customer's ID (${a.min_age}+) before payment.`,
+    }));
+  }
   if (t.phase === 'to_queue' || t.phase === 'queued') {
     actions.push(el('button', {
       type: 'button', 'data-action': 'cancel-checkout', onclick: () => cancelCheckout(n), text: 'Cancel checkout',
@@ -619,6 +642,81 @@ function renderBill(n, bill, log) {
   }
   if (!atTill) actions.push(el('span', { class: 'hint', text: 'Payment opens when the trolley is at the till.' }));
   $('bill-actions').replaceChildren(...actions);
+}
+
+/**
+ * What the cashier checks at the till: the ID for an age limit (payment waits for an `ok`),
+ * the item count for a partial audit. Each is recorded by `POST …/audit/confirm`, with the
+ * cashier as its actor; once recorded it shows as done.
+ */
+function auditActions(n, a, bill) {
+  const out = [];
+  const needsAge = (a.min_age || 0) > 0;
+  if (needsAge) {
+    const done = a.age_check;
+    if (done && done.outcome === 'ok' && done.min_age >= a.min_age) {
+      out.push(el('span', { class: 'flag flag-ready', 'data-check': 'age', text: `ID ${done.min_age}+ checked` }));
+    } else if (done && done.outcome === 'refused') {
+      out.push(el('span', { class: 'flag flag-age', 'data-check': 'age', text: 'Sale refused' }));
+    } else {
+      out.push(el('button', { type: 'button', 'data-action': 'confirm-age', onclick: () => confirmAge(n, a), text: `Check ID ${a.min_age}+` }));
+    }
+  }
+  if ((a.items || 0) > 0 && !a.count_check) {
+    out.push(el('button', { type: 'button', 'data-action': 'confirm-count', onclick: () => confirmCount(n, a, bill), text: `Count ${a.items} items` }));
+  } else if (a.count_check) {
+    out.push(el('span', {
+      class: `flag ${a.count_check.outcome === 'ok' ? 'flag-ready' : 'flag-partial'}`, 'data-check': 'count',
+      text: a.count_check.outcome === 'ok' ? 'Count checked' : 'Count did not match',
+    }));
+  }
+  return out;
+}
+
+function confirmAge(n, a) {
+  const seen = el('input', { type: 'checkbox', id: 'id-seen' });
+  const ok = el('input', { type: 'radio', name: 'age-outcome', value: 'ok', id: 'age-ok', checked: true });
+  const refused = el('input', { type: 'radio', name: 'age-outcome', value: 'refused', id: 'age-refused' });
+  confirmAction({
+    title: `ID check, trolley ${n}`,
+    body: [
+      el('p', { text: `The bill has items for customers aged ${a.min_age} or over. The document and the date of birth are not recorded.` }),
+      el('label', {}, seen, ' I have seen the customer\'s ID'),
+      el('div', { class: 'methods' },
+        el('label', {}, ok, ` Old enough (${a.min_age}+)`),
+        el('label', {}, refused, ' Refuse the age-limited items')),
+    ],
+    okText: 'Record the check',
+    onOk: async () => {
+      const outcome = refused.checked ? 'refused' : 'ok';
+      if (outcome === 'ok' && !seen.checked) throw new Error('Tick that you have seen an ID, or refuse the sale.');
+      await api('POST', `/api/v1/trolleys/${n}/audit/confirm`, { check: 'age_check', id_seen: seen.checked, outcome });
+      await refreshBillDialog();
+    },
+  });
+}
+
+function confirmCount(n, a, bill) {
+  const counted = el('input', { type: 'number', id: 'items-counted', min: 1, max: bill.item_count, value: a.items, step: 1 });
+  const ok = el('input', { type: 'radio', name: 'count-outcome', value: 'ok', id: 'count-ok', checked: true });
+  const off = el('input', { type: 'radio', name: 'count-outcome', value: 'mismatch', id: 'count-mismatch' });
+  confirmAction({
+    title: `Count check, trolley ${n}`,
+    body: [
+      el('p', { text: `Count ${a.items} of the bill's ${bill.item_count} items against the bill.` }),
+      el('label', {}, 'Items counted ', counted),
+      el('div', { class: 'methods' },
+        el('label', {}, ok, ' They match the bill'),
+        el('label', {}, off, ' They do not (correct the bill with voids and scans)')),
+    ],
+    okText: 'Record the count',
+    onOk: async () => {
+      const k = Math.trunc(+counted.value || 0);
+      if (k < 1 || k > bill.item_count) throw new Error(`Enter a count from 1 to ${bill.item_count}.`);
+      await api('POST', `/api/v1/trolleys/${n}/audit/confirm`, { check: 'partial', items_counted: k, outcome: off.checked ? 'mismatch' : 'ok' });
+      await refreshBillDialog();
+    },
+  });
 }
 
 /**

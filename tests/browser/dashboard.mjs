@@ -617,6 +617,32 @@ try {
     await click(page, '#bill-dialog [data-close]');
     await sleep(300);
   }
+
+  // 7g. Trolley 12 has an 18+ item: payment waits for the ID check, recorded from the page
+  //     (not without a seen ID), and the bill's log names the cashier who did it.
+  if (adult.length) {
+    await click(page, '.queue-item[data-trolley="12"] .trolley-link');
+    await page.waitForSelector('#bill-dialog[open] [data-action="confirm-age"]');
+    check(await count(page, '#bill-dialog [data-action="pay"][disabled]') === 1, 'no payment before the ID check');
+    await click(page, '#bill-dialog [data-action="confirm-age"]');
+    await page.waitForSelector('#confirm-dialog[open] #id-seen');
+    await click(page, '#confirm-ok');
+    await visible(page, '#confirm-error', 10_000);
+    check(await count(page, '#confirm-dialog[open]') === 1, 'an ok without a seen ID is not sent');
+    await click(page, '#id-seen');
+    await click(page, '#confirm-ok');
+    await page.waitForSelector('#bill-dialog [data-check="age"]');
+    const audit = await rest('GET', '/api/v1/trolleys/12/audit', creds.cashier);
+    check(audit.status === 200 && audit.body.payable === true && audit.body.age_check?.outcome === 'ok',
+      `the server recorded the ID check: ${audit.text}`);
+    const logText = await text(page, '#bill-dialog .log');
+    check(logText.includes(creds.cashier_login.username), `the log names the cashier: ${logText}`);
+    log('checked the ID of trolley 12 from the page');
+    await click(page, '#bill-dialog [data-close]');
+    await sleep(300);
+  } else {
+    notes.push('the demo catalogue has no age-limited product: the ID check was not tried');
+  }
   await snap(page, 'dashboard');
 
   // 8. A server restart: both pages say they are offline, then come back by themselves.
