@@ -388,19 +388,27 @@ async fn save_poses(fleet: Fleet, db: Db, every: Duration, shutdown: Cancellatio
         };
         // Taken before the snapshot: a record written after it is newer than these poses.
         let taken_ms = crate::db::now_ms();
-        let Ok(snap) = fleet.snapshot().await else {
-            return;
+        let poses: Vec<(u32, Pose)> = match fleet.snapshot().await {
+            Ok(snap) => snap.trolleys.iter().map(|t| (t.number, t.pose)).collect(),
+            // At shutdown the fleet's controller may stop before this task takes its last
+            // snapshot; the board still holds where every trolley stands. Without this, the
+            // last save was lost: a trolley that settled onto its bay spot after its last
+            // record came back where that record had it, 0.3 m off.
+            Err(_) if stop => fleet
+                .board()
+                .iter()
+                .map(|e| (e.trolley, board_pose(e, last.get(&e.trolley))))
+                .collect(),
+            Err(_) => return,
         };
-        let moved: Vec<(u32, Pose)> = snap
-            .trolleys
-            .iter()
-            .filter(|t| {
-                last.get(&t.number).is_none_or(|p| {
-                    (p.x - t.pose.x).hypot(p.y - t.pose.y) >= 0.05
-                        || (p.heading_rad - t.pose.heading_rad).abs() >= 0.1
+        let moved: Vec<(u32, Pose)> = poses
+            .into_iter()
+            .filter(|(n, pose)| {
+                last.get(n).is_none_or(|p| {
+                    (p.x - pose.x).hypot(p.y - pose.y) >= 0.05
+                        || (p.heading_rad - pose.heading_rad).abs() >= 0.1
                 })
             })
-            .map(|t| (t.number, t.pose))
             .collect();
         match crate::db::trips::save_poses(&db, &moved, taken_ms).await {
             Ok(()) => last.extend(moved),
@@ -409,6 +417,23 @@ async fn save_poses(fleet: Fleet, db: Db, every: Duration, shutdown: Cancellatio
         if stop {
             return;
         }
+    }
+}
+
+/// A trolley's pose from its board entry: heading along its velocity while it moves, else the
+/// one it was last saved with.
+fn board_pose(e: &crate::runtime::fleet::BoardEntry, last: Option<&Pose>) -> Pose {
+    let speed = e.vel.norm();
+    let heading_rad = if speed > 1e-3 {
+        e.vel.y.atan2(e.vel.x)
+    } else {
+        last.map_or(0.0, |p| p.heading_rad)
+    };
+    Pose {
+        x: e.pos.x,
+        y: e.pos.y,
+        heading_rad,
+        speed_mps: speed,
     }
 }
 

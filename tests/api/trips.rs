@@ -398,9 +398,11 @@ async fn a_returning_trolley_survives_a_restart(app: TestApp) {
     until_phase(&app, 4, "parked", WAIT).await;
     let r = collect(&app, 6, &app.cashier()).await;
     assert_eq!(r.body["phase"], "returning", "{}", r.text);
-    // Where it stands when the server stops (it comes to rest on its spot after the phase
-    // changes; compared from that moment, a busy machine's late reads counted its settling).
-    let parked_at = trolley(&app, 4).await["pose"].clone();
+    // Where it stands once it has come to rest (it counts as parked within its spot's
+    // tolerance and settles onto the spot after that): the restart must put it there, which
+    // takes the pose saved at shutdown. Read before it settled, the test passed while that
+    // save was lost, and failed only when a busy machine made the read late.
+    let parked_at = settled(&app, 4).await;
     let db = app.stop().await;
 
     let app = TestApp::start_on(db, FAST).await;
@@ -416,7 +418,8 @@ async fn a_returning_trolley_survives_a_restart(app: TestApp) {
         .hypot(t4["pose"]["y"].as_f64().unwrap() - parked_at["y"].as_f64().unwrap());
     assert!(
         moved < 0.2,
-        "the parked trolley moved {moved} m over the restart"
+        "the parked trolley moved {moved} m over the restart: from {parked_at} to {}",
+        t4["pose"]
     );
     until_phase(&app, 6, "parked", WAIT).await;
     parked_apart(&app, &fleet).await;
@@ -426,6 +429,26 @@ async fn a_returning_trolley_survives_a_restart(app: TestApp) {
         r.body,
         json!({"trolley": 6, "phase": "parked", "already_collected": true})
     );
+}
+
+/// Trolley `n`'s pose once it stands still: at rest, and where it was a moment before.
+async fn settled(app: &TestApp, n: i64) -> Value {
+    let end = Instant::now() + WAIT;
+    let mut last = trolley(app, n).await["pose"].clone();
+    loop {
+        sleep(Duration::from_millis(200)).await;
+        let pose = trolley(app, n).await["pose"].clone();
+        let moved = (pose["x"].as_f64().unwrap() - last["x"].as_f64().unwrap())
+            .hypot(pose["y"].as_f64().unwrap() - last["y"].as_f64().unwrap());
+        if moved < 0.005 && pose["speed_mps"].as_f64().unwrap_or(0.0) == 0.0 {
+            return pose;
+        }
+        assert!(
+            Instant::now() < end,
+            "trolley {n} never came to rest: {pose}"
+        );
+        last = pose;
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
