@@ -167,6 +167,9 @@ pub trait Around {
     /// Takes `step` on the board if the other trolleys leave room for it (see
     /// `Board::try_move`); false when it is refused (the trolley stays).
     fn try_move(&self, step: Move) -> bool;
+    /// Puts the trolley on the board as `step` has it, whatever the others' room (a trolley
+    /// braking after a refused step: see `Board::place`).
+    fn place(&self, step: Move);
     /// Where the other trolleys within `range_m` of `here` stand (slower than
     /// `STANDING_MPS`) [m].
     fn standing(&self, here: Point2<Real>, range_m: Real) -> Vec<Point2<Real>>;
@@ -662,6 +665,7 @@ impl Drive {
             statics: self.detour.as_ref().map_or(floor, |d| &*d.world),
             moving: &moving,
         };
+        let v0 = self.planner.velocity();
         let mut s = self.planner.step(&view, dt);
         if let Step::Moved(to) = s {
             let step = Move {
@@ -673,8 +677,7 @@ impl Drive {
             // The step would touch a shelf, a person or a trolley: stay instead. The
             // trolleys are checked again, and the step taken, in one go on the board.
             if !guard(&view, here, to) || !around.try_move(step) {
-                self.planner.set_pose(here);
-                s = Step::Waiting(WaitReason::Blocked);
+                s = self.refused(here, v0, dt, step, around);
             }
         }
         let vel = match s {
@@ -683,6 +686,36 @@ impl Drive {
         };
         self.moving = moving;
         (Some(s), vel)
+    }
+
+    /// A refused step: the trolley brakes hardest, straight on from `here` at `v0` [m/s].
+    /// An ideal trolley stands at once (`Waiting`); one with mass cannot, so the plan and the
+    /// board carry where its braking takes it this tick ([`MotionProfile::braked`]), and the
+    /// others keep clear of where it really is rather than of where it was told to stand.
+    /// Taken whatever the others' room: it is what the trolley does anyway.
+    fn refused(
+        &mut self,
+        here: Point2<Real>,
+        v0: Vector2<Real>,
+        dt: Real,
+        step: Move,
+        around: &impl Around,
+    ) -> Step {
+        let v = self.planner.profile().braked(v0, dt);
+        if v == Vector2::zeros() {
+            self.planner.set_pose(here);
+            around.place(Move {
+                to: step.from,
+                vel: Vector2::zeros(),
+                device: false,
+                ..step
+            });
+            return Step::Waiting(WaitReason::Blocked);
+        }
+        let to = here + v * dt;
+        self.planner.set_state(to, v);
+        around.place(Move { to, vel: v, ..step });
+        Step::Moved(to)
     }
 
     /// No progress for a while (an oscillation, a jam): plan the route afresh, round the
@@ -917,6 +950,7 @@ mod tests {
         fn standing(&self, _: Point2<Real>, _: Real) -> Vec<Point2<Real>> {
             self.standing.clone()
         }
+        fn place(&self, _: Move) {}
     }
 
     fn drive() -> (Drive, Arc<MapState>) {
@@ -1125,6 +1159,42 @@ mod tests {
             0,
             "no step towards an unreachable goal"
         );
+    }
+
+    #[test]
+    fn a_refused_trolley_with_mass_brakes_on_instead_of_standing_at_once() {
+        let (mut d, map) = drive();
+        let profile = *d.planner.profile();
+        assert!(profile.is_physical(), "the demo store's trolleys have mass");
+        let around = Empty {
+            refuse: true,
+            ..Empty::default()
+        };
+        let mut i = inputs(0);
+        i.goal = Some(order(1, map.aisles[0]));
+        d.tick(i, &around);
+        let dt = FleetConfig::default().dt_s();
+        let start = d.planner.pos();
+        d.planner.set_state(start, Vector2::new(1.0, 0.0));
+        d.tick(inputs(100), &around);
+        // One tick of hardest braking, straight on: slower by a·dt, further by v·dt.
+        let v1 = d.planner.velocity();
+        let slower = 1.0 - profile.brake_mps2 * dt;
+        assert!((v1 - Vector2::new(slower, 0.0)).norm() < 1e-4, "{v1:?}");
+        assert!(((d.planner.pos() - start) - v1 * dt).norm() < 1e-4);
+        // On until it stands, never further than its stopping distance; then it stays.
+        for k in 2..40 {
+            d.tick(inputs(k * 100), &around);
+        }
+        assert_eq!(d.planner.velocity(), Vector2::zeros());
+        let went = (d.planner.pos() - start).norm();
+        assert!(
+            went > 0.0 && went <= profile.stop_distance_m(1.0) + 1e-3,
+            "{went} m"
+        );
+        let stood = d.planner.pos();
+        d.tick(inputs(4_000), &around);
+        assert_eq!(d.planner.pos(), stood);
     }
 
     #[test]

@@ -271,6 +271,10 @@ impl Around for Surroundings<'_> {
         self.task.board.try_move(self.task.idx, step, self.radius_m)
     }
 
+    fn place(&self, step: Move) {
+        self.task.board.place(self.task.idx, step);
+    }
+
     fn standing(&self, here: Point2<Real>, range_m: Real) -> Vec<Point2<Real>> {
         self.task
             .board

@@ -637,6 +637,17 @@ impl Board {
         ok
     }
 
+    /// Puts trolley `idx` where `step` takes it, unchecked: a refused trolley braking on
+    /// (its footprint from `from` to `to` while a device drives it), or standing at `to`.
+    pub fn place(&self, idx: usize, step: Move) {
+        let mut v = self.entries.write().unwrap_or_else(|p| p.into_inner());
+        if let Some(e) = v.get_mut(idx) {
+            e.pos = step.to;
+            e.vel = step.vel;
+            e.trail = step.device.then_some(step.from);
+        }
+    }
+
     /// A copy of one entry.
     pub fn get(&self, idx: usize) -> Option<BoardEntry> {
         self.entries
