@@ -148,20 +148,45 @@ async fn thirty_devices(radius_m: Option<&str>) {
         );
     }
     let tokens = more_trolleys(&app, FIRST, FIRST + COUNT - 1).await;
-    // Where the customers left them: aisle points clear of the trolleys and of the shoppers
-    // already walking (a trolley is never put down on a person).
-    let people = fleet.people();
-    let starts: Vec<[f64; 2]> = aisle_points(&fleet, usize::MAX)
-        .into_iter()
-        .filter(|p| {
-            people.iter().all(|(c, _, r)| {
-                (p[0] - f64::from(c[0])).hypot(p[1] - f64::from(c[1]))
-                    > radius + f64::from(*r) + 1.5
+    // Where the customers left them: aisle points clear of the shoppers already walking and
+    // of the trolleys already on the floor (a trolley is never put down on a person, nor
+    // against another trolley: a device put down 0.08 m from a shopper's passing trolley was
+    // this test's closest pair of trolleys, 9 s in, in two runs). The shoppers walk on: when
+    // too many stand near the aisle points, look again a moment later.
+    let points = aisle_points(&fleet, usize::MAX);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let starts: Vec<[f64; 2]> = loop {
+        let people = fleet.people();
+        let snap = fleet.snapshot().await.expect("a snapshot");
+        let others: Vec<[f64; 2]> = snap
+            .trolleys
+            .iter()
+            .filter(|t| !(FIRST..FIRST + COUNT).contains(&i64::from(t.number)))
+            .map(|t| [f64::from(t.pose.x), f64::from(t.pose.y)])
+            .collect();
+        let clear: Vec<[f64; 2]> = points
+            .iter()
+            .copied()
+            .filter(|p| {
+                people.iter().all(|(c, _, r)| {
+                    (p[0] - f64::from(c[0])).hypot(p[1] - f64::from(c[1]))
+                        > radius + f64::from(*r) + 1.5
+                }) && others
+                    .iter()
+                    .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) > 2.0 * radius + 1.5)
             })
-        })
-        .take(COUNT as usize)
-        .collect();
-    assert_eq!(starts.len(), COUNT as usize, "aisle points clear of people");
+            .take(COUNT as usize)
+            .collect();
+        if clear.len() == COUNT as usize {
+            break clear;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{} aisle points clear of people, not {COUNT}",
+            clear.len()
+        );
+        sleep(Duration::from_millis(200)).await;
+    };
     let epoch = Instant::now();
     let mut devices: BTreeMap<u32, DeviceHandle> = BTreeMap::new();
     // The true poses of the devices still driving themselves: at the pickup bay the customer
