@@ -116,43 +116,46 @@ pub async fn current(db: &Db, trolley: i64) -> Result<Option<(BillRow, Vec<Strin
     with_events(db, row).await.map(Some)
 }
 
-/// The current (unpaid) bill of a trolley with its JSON events and who did each (the JSON of
-/// `domain::actor::Actor`; `None` for rows from before migration 0008): the bill log.
+/// A bill's JSON events, each with who did it (the JSON of `domain::actor::Actor`; `None` for
+/// rows from before migration 0008).
+pub type EventsWithActors = Vec<(String, Option<String>)>;
+
+/// The current (unpaid) bill of a trolley with its events and who did each: the bill log.
 pub async fn current_log(
     db: &Db,
     trolley: i64,
-) -> Result<Option<(BillRow, Vec<(String, Option<String>)>)>, sqlx::Error> {
-    let Some(row): Option<BillRow> = sqlx::query_as(CURRENT)
+) -> Result<Option<(BillRow, EventsWithActors)>, sqlx::Error> {
+    let row: Option<BillRow> = sqlx::query_as(CURRENT)
         .bind(trolley)
         .fetch_optional(db.pool())
-        .await?
-    else {
-        return Ok(None);
-    };
-    let events: Vec<(String, Option<String>)> = sqlx::query_as(EVENTS_WITH_ACTORS)
-        .bind(row.id)
-        .fetch_all(db.pool())
         .await?;
-    Ok(Some((row, events)))
+    match row {
+        Some(row) => with_actors(db, row).await.map(Some),
+        None => Ok(None),
+    }
 }
 
-/// A bill by id (paid or not) with its JSON events and who did each, as [`current_log`].
+/// A bill by id (paid or not) with its events and who did each, as [`current_log`].
 pub async fn log_by_id(
     db: &Db,
     id: i64,
-) -> Result<Option<(BillRow, Vec<(String, Option<String>)>)>, sqlx::Error> {
-    let Some(row): Option<BillRow> = sqlx::query_as(BY_ID)
+) -> Result<Option<(BillRow, EventsWithActors)>, sqlx::Error> {
+    let row: Option<BillRow> = sqlx::query_as(BY_ID)
         .bind(id)
         .fetch_optional(db.pool())
-        .await?
-    else {
-        return Ok(None);
-    };
-    let events: Vec<(String, Option<String>)> = sqlx::query_as(EVENTS_WITH_ACTORS)
+        .await?;
+    match row {
+        Some(row) => with_actors(db, row).await.map(Some),
+        None => Ok(None),
+    }
+}
+
+async fn with_actors(db: &Db, row: BillRow) -> Result<(BillRow, EventsWithActors), sqlx::Error> {
+    let events = sqlx::query_as(EVENTS_WITH_ACTORS)
         .bind(row.id)
         .fetch_all(db.pool())
         .await?;
-    Ok(Some((row, events)))
+    Ok((row, events))
 }
 
 /// Writes one batch — new bills, appended events, state changes, a sale receipt for each

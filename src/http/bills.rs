@@ -39,13 +39,14 @@ async fn read(
     Ok(Json(bills.get(access.trolley).await?))
 }
 
+/// A scan's body: the scanner's, and a cashier's at the till (`http::cashier`).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ScanRequest {
-    scan_id: String,
-    code: String,
+pub(super) struct ScanRequest {
+    pub(super) scan_id: String,
+    pub(super) code: String,
     #[serde(default)]
-    quantity: Option<u32>,
+    pub(super) quantity: Option<u32>,
 }
 
 #[derive(Debug, Deserialize)]

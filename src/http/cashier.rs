@@ -106,22 +106,13 @@ async fn confirm(
     Ok(Json(shop.confirm_audit(access.trolley, body, actor).await?))
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CashierScanRequest {
-    scan_id: String,
-    code: String,
-    #[serde(default)]
-    quantity: Option<u32>,
-}
-
 /// An item the customer brings to the till, added to a submitted or at-till bill. The same
 /// `scan_id` again answers the first answer and adds nothing.
 async fn cashier_scan(
     State(shop): State<Shop>,
     State(sessions): State<Sessions>,
     access: TrolleyAccess<Cashiers>,
-    AppJson(body): AppJson<CashierScanRequest>,
+    AppJson(body): AppJson<super::bills::ScanRequest>,
 ) -> Result<(StatusCode, Json<ScanAnswer>), ApiError> {
     let actor = super::actor::actor_of(&access.principal, &sessions);
     let answer = shop
