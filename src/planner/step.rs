@@ -749,7 +749,6 @@ impl Planner {
         let mid = p0 + (p1 - p0) * 0.5;
         let r = view.statics.radius_m();
         let s = static_room(view.statics, p0, p1) - self.static_margin_m();
-        let mut m = Real::INFINITY;
         let mut net = Real::INFINITY;
         let mut ahead = Real::INFINITY;
         let horizon = self.cfg.moving_horizon_s;
@@ -761,7 +760,8 @@ impl Planner {
                 .min(o.lower_bound(mid, at_mid))
                 .min(o.lower_bound(p1, later))
                 - r;
-            if lb > m.min(ahead).min(1.0) {
+            // Passed over only if it can lower neither part (see `physical_room`).
+            if lb - self.moving_margin_m(o.kind) > net.min(1.0) && lb > ahead.min(1.0) {
                 continue;
             }
             let d = o
@@ -769,7 +769,6 @@ impl Planner {
                 .distance
                 .min(o.surface_at(mid, at_mid).distance)
                 - r;
-            m = m.min(d);
             // The margin of its kind (a scenario's `clearance` may ask for more than the
             // configured one, with no acceleration limit).
             net = net.min(d - self.moving_margin_m(o.kind));
@@ -833,7 +832,12 @@ impl Planner {
             let at_mid = (o.now + o.next) * 0.5;
             let reach = travel + o.velocity.norm() * horizon;
             let lb = o.lower_bound(p1, o.next).min(o.lower_bound(mid, at_mid)) - r - margin;
-            if lb - reach > hard.min(ahead).min(1.0) {
+            // Passed over only if it can lower neither part: `evade` compares the parts one by
+            // one, so `hard` must count every obstacle within reach of it, however low `ahead`
+            // is already (skipped against the lower of the two, a trolley standing inside the
+            // margin went uncounted while one behind drove at it, and `evade` drove up to 8 cm
+            // from the standing one).
+            if lb > hard.min(1.0) && lb - reach > ahead.min(1.0) {
                 continue;
             }
             let d = o
@@ -1321,5 +1325,76 @@ mod tests {
                 planner.pos()
             );
         }
+    }
+
+    /// Found by the 30-device test with a real trolley's footprint, replayed here as it was
+    /// logged: a shopper's trolley driving up an aisle past a trolley standing 0.19 m ahead
+    /// of its footprint, two trolleys coming up behind it at 1 m/s. No step was safe from
+    /// those (`ahead` < 0), and the room of each step skipped every obstacle that could not
+    /// lower the *lesser* of its two parts: the standing trolley went uncounted in `hard`,
+    /// and `evade` drove 2.7 cm into its margin as if it were not there, step after step.
+    #[test]
+    fn the_room_of_a_step_counts_every_obstacle_in_both_parts() {
+        let cfg = PlannerConfig::default();
+        let map = demo_store().validate().unwrap();
+        let r = 0.4;
+        let world = StaticWorld::new(map.min, map.max, map.obstacles, r, &cfg);
+        let profile = MotionProfile::of_trolleys(&TrolleyProfile {
+            radius_m: r,
+            ..TrolleyProfile::default()
+        });
+        let here = Point2::new(6.617, 8.100);
+        let mut planner = Planner::new(cfg, FieldKind::Improved, here, profile);
+        planner
+            .set_goal(&world, Point2::new(9.0, 33.0), 0.5)
+            .unwrap();
+        planner.set_state(here, Vector2::new(-0.220, 0.382));
+        let trolley = |x: Real, y: Real, vx: Real, vy: Real| {
+            let v = Vector2::new(vx, vy);
+            let at = Vector2::new(x, y);
+            let shape = Obstacle::circle([0.0, 0.0], r).unwrap();
+            MovingObstacle::new(shape, at, at + v * 0.1, v, ObstacleKind::Trolley)
+        };
+        let moving = [
+            trolley(6.878, 6.465, 0.112, 0.956),
+            trolley(6.741, 4.647, 0.504, 0.728),
+            trolley(7.9, 4.5, 0.0, 0.0),
+            trolley(7.9, 6.5, 0.0, 0.0),
+            trolley(7.005, 9.014, 0.0, 0.0),
+            trolley(9.003, 8.999, 0.0, 0.0),
+            trolley(6.981, 10.998, 0.0, 0.0),
+            trolley(9.017, 10.994, 0.0, 0.0),
+        ];
+        let view = WorldView {
+            statics: &world,
+            moving: &moving,
+        };
+        let keep = planner.moving_margin_m(ObstacleKind::Trolley);
+        // Every step evade may weigh: `hard` is no more than what the standing trolley leaves.
+        for k in 0..24 {
+            let a = k as Real * std::f32::consts::TAU / 24.0;
+            let (p, v) = planner.candidate(&view, here, Vector2::new(a.cos(), a.sin()), 0.1, 0.1);
+            let (hard, _) = planner.room(&view, here, p, v, 0.1);
+            let mid = here + (p - here) * 0.5;
+            let o = &moving[4];
+            let left = o
+                .surface_at(p, o.next)
+                .distance
+                .min(o.surface_at(mid, (o.now + o.next) * 0.5).distance)
+                - r
+                - keep;
+            assert!(
+                hard <= left + 1e-5,
+                "heading {k}: hard {hard} but {left} left"
+            );
+        }
+        // And the step taken goes no deeper into its margin than the least it must.
+        let before = moving[4].surface_at(here, moving[4].now).distance - r;
+        planner.step(&view, 0.1);
+        let after = moving[4].surface_at(planner.pos(), moving[4].next).distance - r;
+        assert!(
+            after > before - 0.02,
+            "{before:.3} → {after:.3} m from the standing trolley"
+        );
     }
 }
