@@ -13,7 +13,7 @@ use super::field::{FieldKind, evaluate};
 use super::give_way::{Look, find_refuge, refuge_holds, threatened};
 use super::motion::{AT_REST_MPS, MotionProfile};
 use super::scenario::ObstacleKind;
-use super::world::{StaticWorld, WorldView};
+use super::world::{MovingObstacle, StaticWorld, WorldView};
 use crate::geometry::Real;
 
 /// Static clearance is checked at least this often along a step [m] (at its end and middle
@@ -28,6 +28,19 @@ const WAYPOINT_HIT_M: Real = 1e-3;
 /// A physical trolley's stop is checked against the moving obstacles in this many pieces of
 /// the braking horizon (exactly, piece by piece, for discs).
 const HORIZON_SAMPLES: usize = 4;
+
+/// Rounding a step out of a squeeze may eat into a margin without counting as deeper in [m].
+const NO_WORSE_SLACK_M: Real = 1e-3;
+
+/// Of two evasive steps' scores — (whether it goes deeper into no margin, then
+/// [`Planner::evade`]'s key) — whether `a` is the better.
+fn better(a: (bool, (Real, Real)), b: (bool, (Real, Real))) -> bool {
+    match (a.0, b.0) {
+        (true, false) => true,
+        (false, true) => false,
+        _ => a.1.0 > b.1.0 || (a.1.0 == b.1.0 && a.1.1 > b.1.1),
+    }
+}
 
 /// While giving way, whether the way is clear again is asked every this many steps (a route
 /// guide query each time).
@@ -112,6 +125,8 @@ pub struct Planner {
     hist_len: usize,
     steps: u64,
     escapes: u32,
+    /// Steps that kept no margin: the least bad where nothing else was left.
+    squeezes: u64,
     /// Preferred side for sideways candidates (+1 left, −1 right): keeps the choice steady.
     side: Real,
     /// Where the last RHG escape started and which way it turned.
@@ -142,6 +157,7 @@ impl Planner {
             hist_len: 0,
             steps: 0,
             escapes: 0,
+            squeezes: 0,
             side: -1.0,
             last_escape: None,
             giving_way: None,
@@ -202,6 +218,11 @@ impl Planner {
     /// How often the RHG escape was entered.
     pub fn escapes(&self) -> u32 {
         self.escapes
+    }
+
+    /// How many steps kept no margin (the least bad step where every one broke one).
+    pub fn squeezes(&self) -> u64 {
+        self.squeezes
     }
 
     /// Whether the RHG local-minimum escape is driving the trolley now.
@@ -603,7 +624,9 @@ impl Planner {
     ///
     /// "Most room" is lexicographic: first no collision and the margins kept (`hard ≥ 0`), then
     /// the most room left should the trolley stop from there (`ahead`): getting out of a
-    /// walking person's way matters, but never more than not touching anything now.
+    /// walking person's way matters, but never more than not touching anything now. A
+    /// physical trolley first takes only steps that go deeper into no margin
+    /// ([`Self::no_worse`]), standing included; the rest only when no step is such.
     fn evade(&mut self, view: &WorldView<'_>, here: Point2<Real>, len: Real, dt_s: Real) -> Step {
         let key = |(hard, ahead): (Real, Real)| {
             if hard >= 0.0 {
@@ -618,7 +641,19 @@ impl Planner {
             return self.stand_or_move(stand_p, dt_s);
         }
         let n = (360.0 / self.cfg.heading_step_deg.max(1.0)).ceil() as usize;
-        let mut best = (key(stay), stand_p);
+        // A physical trolley that must break a margin breaks only the ones it is in already
+        // (see [`Self::no_worse`]); only where every step would go deeper into some margin does
+        // the most room overall decide alone.
+        let floors = self
+            .profile
+            .is_physical()
+            .then(|| self.margin_floors(view, here));
+        let fair = |this: &Self, step: (Point2<Real>, Vector2<Real>)| {
+            floors
+                .as_deref()
+                .is_none_or(|f| this.no_worse(view, here, step, dt_s, f))
+        };
+        let mut best = ((fair(self, (stand_p, stand_v)), key(stay)), stand_p);
         for frac in [1.0, 0.5] {
             for k in 0..n {
                 let a = (k as Real) * std::f32::consts::TAU / n as Real;
@@ -637,13 +672,57 @@ impl Planner {
                 {
                     continue;
                 }
-                let s = key(self.room(view, here, p, v, dt_s));
-                if s.0 > best.0.0 || (s.0 == best.0.0 && s.1 > best.0.1) {
+                let s = (fair(self, (p, v)), key(self.room(view, here, p, v, dt_s)));
+                if better(s, best.0) {
                     best = (s, p);
                 }
             }
         }
+        if best.0.1.0 < 0.0 {
+            self.squeezes += 1;
+        }
         self.stand_or_move(best.1, dt_s)
+    }
+
+    /// For each moving obstacle, how far into its margin the trolley at `here` is now (0 when
+    /// outside it) [m, ≤ 0].
+    fn margin_floors(&self, view: &WorldView<'_>, here: Point2<Real>) -> Vec<Real> {
+        let r = view.statics.radius_m();
+        view.moving
+            .iter()
+            .map(|o| {
+                let gap = o.surface_at(here, o.now).distance - r - self.moving_margin_m(o.kind);
+                gap.min(0.0)
+            })
+            .collect()
+    }
+
+    /// Whether a step from `here` to `p1` at `v1` leaves every moving obstacle at least as
+    /// much room as `floors` (from [`Self::margin_floors`]), at its end and middle and along the
+    /// stop from there, the obstacles going on: it goes into no margin it is not in already,
+    /// and no deeper into one it is in, now or while it brakes. Backing out of a person's margin into a neighbour's is
+    /// not getting out of a squeeze: measured, a trolley pressed by its own shopper crept up to
+    /// 3 cm from a trolley standing beside it.
+    fn no_worse(
+        &self,
+        view: &WorldView<'_>,
+        here: Point2<Real>,
+        (p1, v1): (Point2<Real>, Vector2<Real>),
+        dt_s: Real,
+        floors: &[Real],
+    ) -> bool {
+        let r = view.statics.radius_m();
+        let mid = here + (p1 - here) * 0.5;
+        let (at, _) = self.stop_samples(p1, v1, dt_s);
+        view.moving.iter().zip(floors).all(|(o, &floor)| {
+            let at_mid = (o.now + o.next) * 0.5;
+            let d = o
+                .surface_at(p1, o.next)
+                .distance
+                .min(o.surface_at(mid, at_mid).distance)
+                .min(stop_gap(o, &at));
+            d - r - self.moving_margin_m(o.kind) >= floor - NO_WORSE_SLACK_M
+        })
     }
 
     /// Takes a step to `p`; at rest where the trolley is, that is waiting (blocked).
@@ -801,6 +880,27 @@ impl Planner {
         static_room(w, p, stop) - margin_m
     }
 
+    /// The trolley's stop from `p1` at `v1`, sampled: it goes on for the reaction time, then
+    /// brakes; over the braking horizon (at least `moving_horizon_s`) [s, m]. And that
+    /// horizon [s].
+    fn stop_samples(
+        &self,
+        p1: Point2<Real>,
+        v1: Vector2<Real>,
+        dt_s: Real,
+    ) -> ([(Real, Point2<Real>); HORIZON_SAMPLES + 1], Real) {
+        let horizon = self
+            .cfg
+            .moving_horizon_s
+            .max(self.profile.stop_time_s(v1.norm()) + dt_s);
+        let mut at = [(0.0, p1); HORIZON_SAMPLES + 1];
+        for (j, slot) in at.iter_mut().enumerate().skip(1) {
+            let t = horizon * j as Real / HORIZON_SAMPLES as Real;
+            *slot = (t, p1 + self.profile.braking_offset(v1, t));
+        }
+        (at, horizon)
+    }
+
     /// [`Self::room`] of a physical trolley.
     fn physical_room(
         &self,
@@ -815,16 +915,7 @@ impl Planner {
         let margin = self.static_margin_from(view.statics, p0);
         let mut hard = static_room(view.statics, p0, p1) - margin;
         hard = hard.min(self.braking_room(view.statics, p1, v1, margin));
-        // The trolley's stop from p1, sampled: it goes on for the reaction time, then brakes.
-        let horizon = self
-            .cfg
-            .moving_horizon_s
-            .max(self.profile.stop_time_s(v1.norm()) + dt_s);
-        let mut at = [(0.0, p1); HORIZON_SAMPLES + 1];
-        for (j, slot) in at.iter_mut().enumerate().skip(1) {
-            let t = horizon * j as Real / HORIZON_SAMPLES as Real;
-            *slot = (t, p1 + self.profile.braking_offset(v1, t));
-        }
+        let (at, horizon) = self.stop_samples(p1, v1, dt_s);
         let travel = (at[HORIZON_SAMPLES].1 - p1).norm();
         let mut ahead = Real::INFINITY;
         for o in view.moving {
@@ -846,16 +937,9 @@ impl Planner {
                 .min(o.surface_at(mid, at_mid).distance)
                 - r
                 - margin;
+            let stop = stop_gap(o, &at) - r - margin;
             hard = hard.min(d);
-            // Over the horizon: the obstacle's bounding circle against the trolley's stop,
-            // piece by piece (exact for discs, which people and trolleys are; a polygon counts
-            // as its bounding circle there, on the safe side).
-            let (c, bound_r) = o.bounding_circle_at(o.next);
-            let rel = |(t, q): (Real, Point2<Real>)| q - (c + o.velocity * t);
-            for w in at.windows(2) {
-                let gap = segment_origin_distance(rel(w[0]), rel(w[1])) - bound_r - r - margin;
-                ahead = ahead.min(gap);
-            }
+            ahead = ahead.min(stop);
         }
         (hard, ahead)
     }
@@ -1104,6 +1188,18 @@ fn free_distance(
     s
 }
 
+/// How close the obstacle `o`, going on at its velocity, comes to the centre of a trolley
+/// stopping along `at` (see `Planner::stop_samples`): over the horizon, its bounding circle
+/// against the stop, piece by piece (exact for discs, which people and trolleys are; a polygon
+/// counts as its bounding circle there, on the safe side) [m from its surface].
+fn stop_gap(o: &MovingObstacle, at: &[(Real, Point2<Real>)]) -> Real {
+    let (c, bound_r) = o.bounding_circle_at(o.next);
+    let rel = |(t, q): (Real, Point2<Real>)| q - (c + o.velocity * t);
+    at.windows(2)
+        .map(|w| segment_origin_distance(rel(w[0]), rel(w[1])) - bound_r)
+        .fold(Real::INFINITY, Real::min)
+}
+
 /// Distance from the origin to the segment `ab` [m].
 fn segment_origin_distance(a: Vector2<Real>, b: Vector2<Real>) -> Real {
     let ab = b - a;
@@ -1325,6 +1421,58 @@ mod tests {
                 planner.pos()
             );
         }
+    }
+
+    /// Found by the 30-device test with a real trolley's footprint: a trolley pressed by a
+    /// person standing within its margin backed out of that margin straight into the one it
+    /// keeps from a trolley standing behind it, and crept to 3 cm from it. Here, in a corridor
+    /// it cannot leave sideways, it backs off no closer to the trolley than that margin.
+    #[test]
+    fn backing_out_of_a_persons_margin_goes_into_no_trolleys() {
+        let cfg = PlannerConfig::default();
+        let profile = MotionProfile::of_trolleys(&TrolleyProfile::default());
+        let r = 0.25;
+        // Shelves 0.17 m from the trolley's footprint on both sides: more than the static
+        // margin (0.14 m with the pose uncertainty), no room to move sideways.
+        let wall = r + 0.17;
+        let world = StaticWorld::new(
+            Point2::new(-6.0, -3.0),
+            Point2::new(6.0, 3.0),
+            vec![
+                Obstacle::rect(-6.0, wall, 6.0, 3.0).unwrap(),
+                Obstacle::rect(-6.0, -3.0, 6.0, -wall).unwrap(),
+            ],
+            r,
+            &cfg,
+        );
+        let mut planner = Planner::new(cfg.clone(), FieldKind::Improved, Point2::origin(), profile);
+        planner
+            .set_goal(&world, Point2::new(5.0, 0.0), 0.2)
+            .unwrap();
+        // A person standing 5 cm ahead (inside the 0.34 m margin), a trolley standing 0.25 m
+        // behind (outside its 0.18 m margin).
+        let person = Obstacle::circle([0.6, 0.0], 0.3).unwrap();
+        let trolley = Obstacle::circle([-0.25 - 2.0 * r, 0.0], r).unwrap();
+        let moving = [
+            MovingObstacle::sensed(person, Vector2::zeros(), ObstacleKind::Person, 0.1),
+            MovingObstacle::sensed(trolley, Vector2::zeros(), ObstacleKind::Trolley, 0.1),
+        ];
+        let view = WorldView {
+            statics: &world,
+            moving: &moving,
+        };
+        let keep = profile.trolley_margin_m + 2.0 * profile.uncertainty_m();
+        let squeezes = planner.squeezes();
+        for step in 0..30 {
+            planner.step(&view, 0.1);
+            let gap = moving[1].surface_at(planner.pos(), moving[1].now).distance - r;
+            assert!(
+                gap >= keep - 2e-3,
+                "step {step}: {gap:.3} m from the trolley behind, at {:?}",
+                planner.pos()
+            );
+        }
+        assert!(planner.squeezes() > squeezes, "the squeeze was never met");
     }
 
     /// Found by the 30-device test with a real trolley's footprint, replayed here as it was

@@ -666,7 +666,16 @@ impl Drive {
             moving: &moving,
         };
         let v0 = self.planner.velocity();
+        let squeezes = self.planner.squeezes();
         let mut s = self.planner.step(&view, dt);
+        if self.planner.squeezes() > squeezes {
+            tracing::debug!(
+                trolley.id = self.number,
+                x = here.x,
+                y = here.y,
+                "no step keeps every margin: the least bad taken"
+            );
+        }
         if let Step::Moved(to) = s {
             let step = Move {
                 from: trail.unwrap_or(here),
