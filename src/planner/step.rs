@@ -29,6 +29,10 @@ const WAYPOINT_HIT_M: Real = 1e-3;
 /// the braking horizon (exactly, piece by piece, for discs).
 const HORIZON_SAMPLES: usize = 4;
 
+/// What a physical trolley driving closer to a moving obstacle keeps beyond the margin, for
+/// the tick-to-tick jitter of the obstacle's pose (see `Planner::drive_slack`) [m].
+const APPROACH_SLACK_M: Real = 0.03;
+
 /// Rounding a step out of a squeeze may eat into a margin without counting as deeper in [m].
 const NO_WORSE_SLACK_M: Real = 1e-3;
 
@@ -768,7 +772,7 @@ impl Planner {
                 let (p, v) = this.candidate(view, here, heading, len * frac, dt_s);
                 // A candidate its body holds back to nothing is no step that way.
                 let moves = v.norm() > AT_REST_MPS || len <= 0.0;
-                if moves && this.slack(view, here, p, v, dt_s) >= 0.0 {
+                if moves && this.drive_slack(view, here, p, v, dt_s) >= 0.0 {
                     if k > 0 {
                         this.side = s;
                     }
@@ -805,6 +809,27 @@ impl Planner {
         hard.min(ahead)
     }
 
+    /// [`Self::slack`] of a step the trolley chooses to drive: a physical trolley that comes
+    /// closer to a moving obstacle (now, or along its stop) keeps `APPROACH_SLACK_M` more
+    /// from it. A neighbour's pose jitters by a centimetre or two from tick to tick; a trolley
+    /// that drove up to exactly its margin found its stop a centimetre short the next tick,
+    /// no step safe, and braked on into the margin (measured: 8 cm between footprints where
+    /// 10 were to be kept). With the slack, braking there stays safe.
+    fn drive_slack(
+        &self,
+        view: &WorldView<'_>,
+        p0: Point2<Real>,
+        p1: Point2<Real>,
+        v1: Vector2<Real>,
+        dt_s: Real,
+    ) -> Real {
+        if !self.profile.is_physical() {
+            return self.slack(view, p0, p1, v1, dt_s);
+        }
+        let (hard, ahead) = self.physical_room(view, p0, p1, v1, dt_s, APPROACH_SLACK_M);
+        hard.min(ahead)
+    }
+
     /// The two parts of [`Self::slack`]: `hard`, the room at the step's end and middle (below 0
     /// is a collision, or closer than the margins), and `ahead`, the room left should the
     /// trolley stop from there while the moving obstacles walk on.
@@ -823,7 +848,7 @@ impl Planner {
         dt_s: Real,
     ) -> (Real, Real) {
         if self.profile.is_physical() {
-            return self.physical_room(view, p0, p1, v1, dt_s);
+            return self.physical_room(view, p0, p1, v1, dt_s, 0.0);
         }
         let mid = p0 + (p1 - p0) * 0.5;
         let r = view.statics.radius_m();
@@ -901,7 +926,8 @@ impl Planner {
         (at, horizon)
     }
 
-    /// [`Self::room`] of a physical trolley.
+    /// [`Self::room`] of a physical trolley; a moving obstacle the step (or the stop after it)
+    /// comes closer to than the trolley is now counts `approach_m` nearer [m].
     fn physical_room(
         &self,
         view: &WorldView<'_>,
@@ -909,6 +935,7 @@ impl Planner {
         p1: Point2<Real>,
         v1: Vector2<Real>,
         dt_s: Real,
+        approach_m: Real,
     ) -> (Real, Real) {
         let mid = p0 + (p1 - p0) * 0.5;
         let r = view.statics.radius_m();
@@ -928,7 +955,7 @@ impl Planner {
             // is already (skipped against the lower of the two, a trolley standing inside the
             // margin went uncounted while one behind drove at it, and `evade` drove up to 8 cm
             // from the standing one).
-            if lb > hard.min(1.0) && lb - reach > ahead.min(1.0) {
+            if lb - approach_m > hard.min(1.0) && lb - reach - approach_m > ahead.min(1.0) {
                 continue;
             }
             let d = o
@@ -938,8 +965,11 @@ impl Planner {
                 - r
                 - margin;
             let stop = stop_gap(o, &at) - r - margin;
-            hard = hard.min(d);
-            ahead = ahead.min(stop);
+            let closer =
+                approach_m > 0.0 && d.min(stop) < o.surface_at(p0, o.now).distance - r - margin;
+            let extra = if closer { approach_m } else { 0.0 };
+            hard = hard.min(d - extra);
+            ahead = ahead.min(stop - extra);
         }
         (hard, ahead)
     }
@@ -1087,7 +1117,7 @@ impl Planner {
                 h = axis; // a whole hexagon turn would pass the goal's bearing: stop at it
             }
             let (p, v) = self.candidate(view, here, h, len, dt_s);
-            if v.norm() > AT_REST_MPS && self.slack(view, here, p, v, dt_s) >= 0.0 {
+            if v.norm() > AT_REST_MPS && self.drive_slack(view, here, p, v, dt_s) >= 0.0 {
                 self.mode = Mode::Escape {
                     heading: h,
                     sense,
