@@ -89,8 +89,21 @@ pub fn threatened(
     look: Look,
 ) -> bool {
     let (horizon_s, slack_m, any_direction) = look.reach();
+    let Some(&here) = way.first() else {
+        return false;
+    };
+    // Most people are too far off to meet the trolley within the horizon however either
+    // moves: those are passed over without driving the way at all.
+    let travel_m = travel_bound_m(profile, v0, horizon_s);
+    let may_meet = |o: &MovingObstacle| {
+        let reach = radius_m + margin(o.kind) + slack_m;
+        walks(o) && could_meet(o, here, travel_m, horizon_s, reach)
+    };
+    if !view_moving.iter().any(may_meet) {
+        return false;
+    }
     let timed = drive_along(profile, way, start_along(profile, way, v0), horizon_s);
-    view_moving.iter().any(|o| {
+    view_moving.iter().filter(|o| may_meet(o)).any(|o| {
         is_threat(
             o,
             &timed,
@@ -98,6 +111,28 @@ pub fn threatened(
             any_direction,
         )
     })
+}
+
+/// An upper bound on how far from its start the trolley gets within `horizon_s` driving
+/// along any way from velocity `v0` [m]: it never goes faster than it goes now or its top
+/// speed, whichever is more.
+fn travel_bound_m(profile: &MotionProfile, v0: Vector2<Real>, horizon_s: Real) -> Real {
+    v0.norm().max(profile.max_speed_mps) * horizon_s
+}
+
+/// Whether `o`, walking on at its velocity for `horizon_s`, can come within `reach_m` (plus
+/// its own bounding radius) of a trolley that starts at `here` and gets at most `travel_m`
+/// from it. False only when they cannot; a cheap test before the exact one.
+fn could_meet(
+    o: &MovingObstacle,
+    here: Point2<Real>,
+    travel_m: Real,
+    horizon_s: Real,
+    reach_m: Real,
+) -> bool {
+    let (c, bound) = o.bounding_circle_at(o.now);
+    let end = c + o.velocity * horizon_s;
+    segment_distance(here, c, end) <= travel_m + reach_m + bound
 }
 
 /// Whether `o` is a walking person coming against the trolley's way `timed` (sampled every
@@ -220,29 +255,46 @@ fn drive_along(
         }
     };
     let mut out = Vec::with_capacity(n + 1);
+    let mut cursor = Cursor::default();
     for j in 0..=n {
         let t_all = j as Real * SAMPLE_S;
-        let (p, dir) = point_along(way, s_at((t_all - delay).max(0.0)));
+        let (p, dir) = cursor.point_along(way, s_at((t_all - delay).max(0.0)));
         out.push((p + drift(profile, &start, t_all), dir));
     }
     out
 }
 
-/// The point `s` metres along the polyline `way`, and its direction there (zero at its end).
-fn point_along(way: &[Point2<Real>], s: Real) -> (Point2<Real>, Vector2<Real>) {
-    let mut left = s;
-    for w in way.windows(2) {
-        let d = w[1] - w[0];
-        let len = d.norm();
-        if left <= len && len > 0.0 {
-            return (w[0] + d * (left / len), d / len);
+/// A walk along a polyline at distances that only grow: each [`Cursor::point_along`] goes on
+/// from the segment the last one ended on, so sampling a way costs its segments once, not
+/// once per sample.
+#[derive(Debug, Clone, Copy, Default)]
+struct Cursor {
+    /// The segment the last point was on (index of its first point).
+    seg: usize,
+    /// How far along the way that segment starts [m].
+    start_m: Real,
+}
+
+impl Cursor {
+    /// The point `s` metres along the polyline `way`, and its direction there (zero at its
+    /// end). `s` must not be less than at the last call.
+    fn point_along(&mut self, way: &[Point2<Real>], s: Real) -> (Point2<Real>, Vector2<Real>) {
+        while self.seg + 1 < way.len() {
+            let (a, b) = (way[self.seg], way[self.seg + 1]);
+            let d = b - a;
+            let len = d.norm();
+            let left = s - self.start_m;
+            if left <= len && len > 0.0 {
+                return (a + d * (left / len), d / len);
+            }
+            self.start_m += len;
+            self.seg += 1;
         }
-        left -= len;
+        (
+            way.last().copied().unwrap_or_else(Point2::origin),
+            Vector2::zeros(),
+        )
     }
-    (
-        way.last().copied().unwrap_or_else(Point2::origin),
-        Vector2::zeros(),
-    )
 }
 
 /// A place to give way at, and the way there (waypoints after the trolley's position).
@@ -596,6 +648,55 @@ mod tests {
         // The last sample stands for itself.
         let d = closest(&timed, 1, Point2::new(0.6, 0.7), Vector2::new(-2.4, 0.0));
         assert!((d - 0.92195).abs() < 1e-4, "{d}");
+    }
+
+    proptest::proptest! {
+        /// The cheap test passes over nobody the exact one finds a threat, from any direction,
+        /// however the trolley moves now and whatever its way.
+        #[test]
+        fn the_cheap_test_never_passes_over_a_threat(
+            px in -12f32..12.0, py in -12f32..12.0, ux in -1.6f32..1.6, uy in -1.6f32..1.6,
+            v0x in -1.5f32..1.5, v0y in -1.5f32..1.5,
+            way in proptest::collection::vec((-8f32..8.0, -8f32..8.0), 1..6),
+            leaving in proptest::bool::ANY,
+        ) {
+            let p = profile();
+            let look = if leaving { Look::Leaving } else { Look::Ahead };
+            let (horizon_s, slack_m, _) = look.reach();
+            let mut pts = vec![Point2::origin()];
+            pts.extend(way.iter().map(|&(x, y)| Point2::new(x, y)));
+            let v0 = Vector2::new(v0x, v0y);
+            let o = MovingObstacle::sensed(
+                Obstacle::circle([px, py], 0.3).unwrap(),
+                Vector2::new(ux, uy),
+                ObstacleKind::Person,
+                0.1,
+            );
+            let reach = 0.25 + 0.3 + slack_m;
+            let timed = drive_along(&p, &pts, start_along(&p, &pts, v0), horizon_s);
+            if is_threat(&o, &timed, reach, true) {
+                let travel = travel_bound_m(&p, v0, horizon_s);
+                proptest::prop_assert!(could_meet(&o, pts[0], travel, horizon_s, reach));
+            }
+        }
+
+        /// Walking a way at growing distances with a cursor finds the points a walk from its
+        /// start finds.
+        #[test]
+        fn the_cursor_finds_what_a_walk_from_the_start_finds(
+            way in proptest::collection::vec((-8f32..8.0, -8f32..8.0), 1..6),
+            mut at in proptest::collection::vec(0f32..30.0, 1..20),
+        ) {
+            let pts: Vec<Point2<Real>> = way.iter().map(|&(x, y)| Point2::new(x, y)).collect();
+            at.sort_by(Real::total_cmp);
+            let mut cursor = Cursor::default();
+            for s in at {
+                let (q, dir) = cursor.point_along(&pts, s);
+                let (q0, dir0) = Cursor::default().point_along(&pts, s);
+                proptest::prop_assert!((q - q0).norm() < 1e-3 && (dir - dir0).norm() < 1e-4,
+                    "{s}: {q:?} {dir:?} against {q0:?} {dir0:?}");
+            }
+        }
     }
 
     #[test]
