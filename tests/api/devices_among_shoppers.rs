@@ -71,13 +71,18 @@ struct Watch {
 }
 
 impl Watch {
-    /// Notes a breach of `what` by trolley `n` at `t_ms`, at most one line per second each.
+    /// Notes (and prints) a breach of `what` by trolley `n` at `t_ms`, at most one line per
+    /// second each.
     fn breach(&mut self, n: u32, what: &'static str, t_ms: u64, line: impl FnOnce() -> String) {
         let last = self.last_breach.entry((n, what)).or_insert(0);
         if *last == 0 || t_ms >= *last + 1_000 {
             *last = t_ms;
+            let line = line();
+            // As it happens, too: the run takes minutes, and one watching it sees each
+            // encounter when it comes.
+            eprintln!("breach: {line}");
             if self.breaches.len() < 200 {
-                self.breaches.push(line());
+                self.breaches.push(line);
             }
         }
     }
