@@ -14,7 +14,6 @@ mod contract;
 mod dashboard;
 mod device;
 mod devices;
-mod devices_among_shoppers;
 mod health;
 mod live;
 mod map;

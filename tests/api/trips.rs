@@ -14,8 +14,8 @@ use tokio::time::{Instant, sleep};
 
 use crate::live::trolley;
 use crate::socket::Ws;
+use crate::support::fleet::fleet;
 use crate::support::{Engine, TestApp, fill, on_both};
-use crate::ws::fleet;
 
 /// Fast simulated time for server-driven trolleys: a trip across the store takes seconds.
 const FAST: &[(&str, &str)] = &[("TILLWAY_SIM_SPEED", "10"), ("TILLWAY_TICK_MS", "50")];

@@ -19,6 +19,7 @@ use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
 
 use crate::socket::{End, WAIT, Ws, check_server_message, documented};
 use crate::support::contract::pointer_escape;
+use crate::support::fleet::{aisle_points, fleet, fleet_dump, more_trolleys};
 use crate::support::{TestApp, contract, fill, fill_and_check_out, on_both};
 
 #[test]
@@ -70,14 +71,6 @@ fn every_websocket_message_example_matches_its_schema() {
             .errors_at(&pointer, &json!({"type": "phase", "surprise": 1}))
             .is_empty()
     );
-}
-
-pub(crate) fn fleet(app: &TestApp) -> Fleet {
-    app.state
-        .live
-        .get()
-        .expect("the demo store has a map")
-        .clone()
 }
 
 // --- upgrades -----------------------------------------------------------------------------
@@ -518,63 +511,10 @@ async fn a_trolley_follows_its_waypoints_from_an_aisle_to_the_till(app: TestApp)
     assert!(d <= 0.5, "{d} m from the till stop");
 }
 
-/// Gives the store trolleys `from..=to` with a trolley device token each (the demo has 20).
-pub(crate) async fn more_trolleys(app: &TestApp, from: i64, to: i64) -> BTreeMap<i64, String> {
-    let admin = app.admin();
-    let mut tokens = BTreeMap::new();
-    for n in from..=to {
-        if n > 20 {
-            let r = app
-                .post("/api/v1/trolleys", &admin, json!({"number": n}))
-                .await;
-            assert_eq!(r.status, 201, "{}", r.text);
-        }
-        let token = if n <= 20 {
-            app.trolley(n)
-        } else {
-            let r = app
-                .post(
-                    "/api/v1/devices",
-                    &admin,
-                    json!({"role": "trolley", "trolley": n}),
-                )
-                .await;
-            assert_eq!(r.status, 201, "{}", r.text);
-            r.body["token"].as_str().unwrap().to_owned()
-        };
-        tokens.insert(n, token);
-    }
-    tokens
-}
-
 /// Aisle points at least 2 m apart, farthest from the tills first: `n` of them.
 pub(crate) fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
     let out = aisle_points(fleet, n);
     assert_eq!(out.len(), n, "not enough aisle points");
-    out
-}
-
-/// Up to `n` aisle points at least 2 m apart, farthest from the tills first.
-pub(crate) fn aisle_points(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
-    let map = fleet.map();
-    // Clear of every trolley standing anywhere now (a device reporting its first pose puts its
-    // trolley there at once).
-    let parked: Vec<[f64; 2]> = fleet
-        .positions()
-        .iter()
-        .map(|(_, p)| [f64::from(p[0]), f64::from(p[1])])
-        .collect();
-    let dist = |a: &[f64; 2], b: &[f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-    let mut out: Vec<[f64; 2]> = Vec::new();
-    for p in &map.aisles {
-        let p = [f64::from(p.x), f64::from(p.y)];
-        if out.iter().all(|q| dist(q, &p) >= 2.0) && parked.iter().all(|q| dist(q, &p) >= 1.0) {
-            out.push(p);
-        }
-        if out.len() == n {
-            break;
-        }
-    }
     out
 }
 
@@ -862,39 +802,6 @@ async fn thirty_trolleys_checking_out_together_all_reach_a_till_and_are_paid(app
         paid.as_secs_f64(),
         started.elapsed().as_secs_f64()
     );
-}
-
-/// The whole fleet, one line per trolley and till (to tell a jam from a slow machine when a
-/// stress run fails: it goes into the failure message, which CI shows first).
-pub(crate) async fn fleet_dump(fleet: &Fleet) -> String {
-    use std::fmt::Write;
-    let snap = fleet.snapshot().await.unwrap();
-    let mut out = String::new();
-    for t in &snap.trolleys {
-        let ahead: Vec<_> = t.path.iter().take(3).collect();
-        let _ = writeln!(
-            out,
-            "trolley {:2} {:?} till {:?} pos {:?} slot {:?} at ({:.2}, {:.2}) device {} \
-             stopped {} path ahead {ahead:?}",
-            t.number,
-            t.phase.phase,
-            t.phase.till,
-            t.phase.queue_position,
-            t.phase.slot,
-            t.pose.x,
-            t.pose.y,
-            t.device,
-            t.stopped
-        );
-    }
-    for t in &snap.tills {
-        let _ = writeln!(
-            out,
-            "till {} serving {:?} queue {:?}",
-            t.id, t.serving, t.queue
-        );
-    }
-    out
 }
 
 on_both!(closing_a_till_with_a_queue_sends_it_to_the_others);

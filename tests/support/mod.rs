@@ -18,6 +18,7 @@ pub mod contract;
 pub mod creds;
 pub mod db;
 pub mod demo;
+pub mod fleet;
 pub mod process;
 pub mod scenarios;
 

@@ -4,7 +4,13 @@
 //! position, every 20 ms, against the shelves, the other trolleys (true positions of the
 //! devices, the board's for the shoppers' trolleys) and the people on the floor.
 //!
-//! SQLite only: the database is not what this test is about, and it runs for minutes.
+//! SQLite only: the database is not what this test is about. Each run takes five to six
+//! minutes of real time; this binary of its own (cargo runs test binaries one after another)
+//! and a lock between its two tests keep anything else from running beside them and slowing the
+//! trolleys' ticks, which is not what a store's server does either. Every breach of a margin is
+//! printed as it happens (`--nocapture` shows them live), and all of them again when it fails.
+//!
+//! `cargo test --test physical -- --nocapture`
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -17,8 +23,13 @@ use tillway::domain::demo;
 use tokio::sync::watch;
 use tokio::time::{Instant, sleep};
 
-use crate::support::{Engine, TestApp};
-use crate::ws::{aisle_points, fleet, fleet_dump, more_trolleys};
+mod support;
+
+use support::fleet::{aisle_points, fleet, fleet_dump, more_trolleys};
+use support::{Engine, TestApp};
+
+/// Held by each test for its whole run: the two never run side by side.
+static ALONE: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 /// What the trolleys must keep on their true positions [m] (issue 11).
 const SHELF_M: f64 = 0.10;
@@ -107,15 +118,8 @@ fn encounter(p: [f64; 2], u: [f64; 2], c: [f64; 2], v: [f64; 2]) -> String {
     )
 }
 
-// Issue 11's acceptance test, not passing every run yet. Of the last four runs on a 2-core
-// machine (radius 0.25 m), two got all 30 paid and kept the shelves (≥ 0.129 m) and the people
-// (≥ 0.187 m, once under the 0.20 m) but not always the trolleys (0.087 m, and once a device
-// driving into a standing one, −0.043 m); one kept every margin and jammed at till 2 (a
-// trolley waiting at an aisle's mouth: since fixed). Each breach is printed with how it
-// happened. Run them with
-// `cargo test --test api devices_among_shoppers -- --ignored --nocapture --test-threads 1`.
+/// Issue 11's acceptance test, with the demo map's footprint (radius 0.25 m).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "issue 11: not every run keeps 0.10 m between trolleys yet; run explicitly"]
 async fn thirty_physical_trolleys_among_shoppers_keep_their_margins_and_all_get_paid() {
     thirty_devices(None).await;
 }
@@ -123,13 +127,13 @@ async fn thirty_physical_trolleys_among_shoppers_keep_their_margins_and_all_get_
 /// The same with a real trolley's footprint: radius 0.40 m (the demo store's aisles and lanes
 /// leave room for it).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "issue 11: as the test above; run explicitly"]
 async fn thirty_physical_trolleys_of_a_real_size_keep_their_margins_and_all_get_paid() {
     thirty_devices(Some("0.40")).await;
 }
 
 /// Runs the thirty devices, their footprint radius `radius_m` [m] when given (else the map's).
 async fn thirty_devices(radius_m: Option<&str>) {
+    let _alone = ALONE.lock().await;
     let mut settings = vec![
         ("TILLWAY_SIM_SHOPPERS", SHOPPERS),
         ("TILLWAY_SIM_CASHIER", "1"),
