@@ -809,8 +809,7 @@ impl Planner {
         hard.min(ahead)
     }
 
-    /// [`Self::slack`] of a step the trolley chooses to drive, as far as its sign: a physical
-    /// trolley's is 0 when the step is safe and −1 when not. A physical trolley that comes
+    /// [`Self::slack`] of a step the trolley chooses to drive: a physical trolley that comes
     /// closer to a moving obstacle (now, or along its stop) keeps `APPROACH_SLACK_M` more
     /// from it. A neighbour's pose jitters by a centimetre or two from tick to tick; a trolley
     /// that drove up to exactly its margin found its stop a centimetre short the next tick,
@@ -827,11 +826,8 @@ impl Planner {
         if !self.profile.is_physical() {
             return self.slack(view, p0, p1, v1, dt_s);
         }
-        if self.physical_safe(view, p0, p1, v1, dt_s, APPROACH_SLACK_M) {
-            0.0
-        } else {
-            -1.0
-        }
+        let (hard, ahead) = self.physical_room(view, p0, p1, v1, dt_s, APPROACH_SLACK_M);
+        hard.min(ahead)
     }
 
     /// The two parts of [`Self::slack`]: `hard`, the room at the step's end and middle (below 0
@@ -962,73 +958,20 @@ impl Planner {
             if lb - approach_m > hard.min(1.0) && lb - reach - approach_m > ahead.min(1.0) {
                 continue;
             }
-            let (d, stop) = self.moving_room(o, (p0, mid, p1), &at, r, approach_m);
-            hard = hard.min(d);
-            ahead = ahead.min(stop);
+            let d = o
+                .surface_at(p1, o.next)
+                .distance
+                .min(o.surface_at(mid, at_mid).distance)
+                - r
+                - margin;
+            let stop = stop_gap(o, &at) - r - margin;
+            let closer =
+                approach_m > 0.0 && d.min(stop) < o.surface_at(p0, o.now).distance - r - margin;
+            let extra = if closer { approach_m } else { 0.0 };
+            hard = hard.min(d - extra);
+            ahead = ahead.min(stop - extra);
         }
         (hard, ahead)
-    }
-
-    /// Whether [`Self::physical_room`] would have both parts ≥ 0, found with less work: it
-    /// stops at the first part below 0, and passes over every moving obstacle that cannot
-    /// bring either below 0 (the safety layer asks only this, for every heading it tries).
-    fn physical_safe(
-        &self,
-        view: &WorldView<'_>,
-        p0: Point2<Real>,
-        p1: Point2<Real>,
-        v1: Vector2<Real>,
-        dt_s: Real,
-        approach_m: Real,
-    ) -> bool {
-        let r = view.statics.radius_m();
-        let margin = self.static_margin_from(view.statics, p0);
-        if static_room(view.statics, p0, p1) - margin < 0.0
-            || self.braking_room(view.statics, p1, v1, margin) < 0.0
-        {
-            return false;
-        }
-        let mid = p0 + (p1 - p0) * 0.5;
-        let (at, horizon) = self.stop_samples(p1, v1, dt_s);
-        let travel = (at[HORIZON_SAMPLES].1 - p1).norm();
-        view.moving.iter().all(|o| {
-            let margin = self.moving_margin_m(o.kind);
-            let at_mid = (o.now + o.next) * 0.5;
-            let reach = travel + o.velocity.norm() * horizon;
-            let lb = o.lower_bound(p1, o.next).min(o.lower_bound(mid, at_mid)) - r - margin;
-            if lb - reach - approach_m > 0.0 {
-                return true;
-            }
-            let (d, stop) = self.moving_room(o, (p0, mid, p1), &at, r, approach_m);
-            d >= 0.0 && stop >= 0.0
-        })
-    }
-
-    /// The two parts of [`Self::physical_room`] for one moving obstacle `o`, the step going
-    /// `p0 → mid → p1` and the stop after it along `at`: the room at the step's end and
-    /// middle, and along the stop, margins taken off, and `approach_m` more where either
-    /// comes closer than the trolley is now [m].
-    fn moving_room(
-        &self,
-        o: &MovingObstacle,
-        (p0, mid, p1): (Point2<Real>, Point2<Real>, Point2<Real>),
-        at: &[(Real, Point2<Real>)],
-        r: Real,
-        approach_m: Real,
-    ) -> (Real, Real) {
-        let margin = self.moving_margin_m(o.kind);
-        let at_mid = (o.now + o.next) * 0.5;
-        let d = o
-            .surface_at(p1, o.next)
-            .distance
-            .min(o.surface_at(mid, at_mid).distance)
-            - r
-            - margin;
-        let stop = stop_gap(o, at) - r - margin;
-        let closer =
-            approach_m > 0.0 && d.min(stop) < o.surface_at(p0, o.now).distance - r - margin;
-        let extra = if closer { approach_m } else { 0.0 };
-        (d - extra, stop - extra)
     }
 
     /// Advances to the next waypoint once it is in sight; re-plans when the current one is lost.
@@ -1631,57 +1574,5 @@ mod tests {
             after > before - 0.02,
             "{before:.3} → {after:.3} m from the standing trolley"
         );
-    }
-
-    proptest::proptest! {
-        /// The safety layer's quick test of a step agrees with the full room of it: safe
-        /// exactly when both parts are ≥ 0 (up to rounding), with and without the approach
-        /// slack, whoever stands or walks where.
-        #[test]
-        fn the_quick_safety_test_agrees_with_the_room(
-            vx in -1.0f32..1.0, vy in -1.0f32..1.0, heading in 0f32..6.3, frac in 0.1f32..1.0,
-            others in proptest::collection::vec(
-                (-2.5f32..2.5, -2.5f32..2.5, -1.3f32..1.3, -1.3f32..1.3, proptest::bool::ANY),
-                0..8,
-            ),
-            approach in proptest::bool::ANY,
-        ) {
-            let cfg = PlannerConfig::default();
-            let r = 0.3;
-            let world = StaticWorld::new(
-                Point2::new(-6.0, -6.0),
-                Point2::new(6.0, 6.0),
-                vec![Obstacle::rect(1.2, -6.0, 2.0, 6.0).unwrap()],
-                r,
-                &cfg,
-            );
-            let profile = MotionProfile::of_trolleys(&TrolleyProfile::default());
-            let here = Point2::origin();
-            let mut planner = Planner::new(cfg, FieldKind::Improved, here, profile);
-            planner.set_state(here, Vector2::new(vx, vy) * 0.9);
-            let moving: Vec<MovingObstacle> = others
-                .iter()
-                .map(|&(x, y, ux, uy, person)| {
-                    let (kind, radius) = if person {
-                        (ObstacleKind::Person, 0.3)
-                    } else {
-                        (ObstacleKind::Trolley, r)
-                    };
-                    let shape = Obstacle::circle([x, y], radius).unwrap();
-                    MovingObstacle::sensed(shape, Vector2::new(ux, uy), kind, 0.1)
-                })
-                .collect();
-            let view = WorldView { statics: &world, moving: &moving };
-            let dir = Vector2::new(heading.cos(), heading.sin());
-            let (p1, v1) = planner.candidate(&view, here, dir, 0.1 * frac, 0.1);
-            let slack = if approach { APPROACH_SLACK_M } else { 0.0 };
-            let (hard, ahead) = planner.physical_room(&view, here, p1, v1, 0.1, slack);
-            let quick = planner.physical_safe(&view, here, p1, v1, 0.1, slack);
-            let full = hard >= 0.0 && ahead >= 0.0;
-            proptest::prop_assert!(
-                quick == full || hard.min(ahead).abs() < 1e-4,
-                "quick {quick}, room ({hard}, {ahead})"
-            );
-        }
     }
 }
