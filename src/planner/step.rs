@@ -30,7 +30,7 @@ const WAYPOINT_HIT_M: Real = 1e-3;
 const HORIZON_SAMPLES: usize = 4;
 
 /// What a physical trolley driving closer to a moving obstacle keeps beyond the margin, for
-/// the tick-to-tick jitter of the obstacle's pose (see `Planner::drive_slack`) [m].
+/// the tick-to-tick jitter of the obstacle's pose (see `Planner::slack`) [m].
 const APPROACH_SLACK_M: Real = 0.03;
 
 /// Rounding a step out of a squeeze may eat into a margin without counting as deeper in [m].
@@ -303,7 +303,7 @@ impl Planner {
         if self.vel.norm() > AT_REST_MPS {
             return self.evade(view, here, len, dt_s);
         }
-        if self.slack(view, here, here, Vector2::zeros(), dt_s) >= 0.0 {
+        if self.slack(view, here, here, Vector2::zeros(), dt_s, 0.0) >= 0.0 {
             self.vel = Vector2::zeros();
             return Step::Waiting(WaitReason::Hold);
         }
@@ -640,7 +640,7 @@ impl Planner {
             }
         };
         let (stand_p, stand_v) = self.brake_step(here, dt_s);
-        let stay = self.room(view, here, stand_p, stand_v, dt_s);
+        let stay = self.room(view, here, stand_p, stand_v, dt_s, 0.0);
         if stay.0 >= 0.0 && stay.1 >= 0.0 {
             return self.stand_or_move(stand_p, dt_s);
         }
@@ -676,7 +676,10 @@ impl Planner {
                 {
                     continue;
                 }
-                let s = (fair(self, (p, v)), key(self.room(view, here, p, v, dt_s)));
+                let s = (
+                    fair(self, (p, v)),
+                    key(self.room(view, here, p, v, dt_s, 0.0)),
+                );
                 if better(s, best.0) {
                     best = (s, p);
                 }
@@ -772,7 +775,7 @@ impl Planner {
                 let (p, v) = this.candidate(view, here, heading, len * frac, dt_s);
                 // A candidate its body holds back to nothing is no step that way.
                 let moves = v.norm() > AT_REST_MPS || len <= 0.0;
-                if moves && this.drive_slack(view, here, p, v, dt_s) >= 0.0 {
+                if moves && this.slack(view, here, p, v, dt_s, APPROACH_SLACK_M) >= 0.0 {
                     if k > 0 {
                         this.side = s;
                     }
@@ -789,7 +792,7 @@ impl Planner {
             }
         }
         let (stand_p, stand_v) = self.brake_step(here, dt_s);
-        if self.slack(view, here, stand_p, stand_v, dt_s) >= 0.0 {
+        if self.slack(view, here, stand_p, stand_v, dt_s, 0.0) >= 0.0 {
             return None; // standing (braking) is safe: better than backing off
         }
         (quarter + 1..=half).find_map(|k| try_at(self, k, 1.0))
@@ -797,6 +800,13 @@ impl Planner {
 
     /// Room left by a step `p0 → p1` taken at velocity `v1` [m]: see [`Self::room`]. The step is
     /// safe when this is ≥ 0.
+    ///
+    /// A step the trolley chooses to drive (the safety layer, RHG) asks for `APPROACH_SLACK_M`:
+    /// a physical trolley that comes closer to a moving obstacle (now, or along its stop) then
+    /// keeps that much more from it. A neighbour's pose jitters by a centimetre or two from
+    /// tick to tick; a trolley that drove up to exactly its margin found its stop a centimetre
+    /// short the next tick, no step safe, and braked on into the margin (measured: 8 cm between
+    /// footprints where 10 were to be kept). With the slack, braking there stays safe.
     fn slack(
         &self,
         view: &WorldView<'_>,
@@ -804,29 +814,9 @@ impl Planner {
         p1: Point2<Real>,
         v1: Vector2<Real>,
         dt_s: Real,
+        approach_m: Real,
     ) -> Real {
-        let (hard, ahead) = self.room(view, p0, p1, v1, dt_s);
-        hard.min(ahead)
-    }
-
-    /// [`Self::slack`] of a step the trolley chooses to drive: a physical trolley that comes
-    /// closer to a moving obstacle (now, or along its stop) keeps `APPROACH_SLACK_M` more
-    /// from it. A neighbour's pose jitters by a centimetre or two from tick to tick; a trolley
-    /// that drove up to exactly its margin found its stop a centimetre short the next tick,
-    /// no step safe, and braked on into the margin (measured: 8 cm between footprints where
-    /// 10 were to be kept). With the slack, braking there stays safe.
-    fn drive_slack(
-        &self,
-        view: &WorldView<'_>,
-        p0: Point2<Real>,
-        p1: Point2<Real>,
-        v1: Vector2<Real>,
-        dt_s: Real,
-    ) -> Real {
-        if !self.profile.is_physical() {
-            return self.slack(view, p0, p1, v1, dt_s);
-        }
-        let (hard, ahead) = self.physical_room(view, p0, p1, v1, dt_s, APPROACH_SLACK_M);
+        let (hard, ahead) = self.room(view, p0, p1, v1, dt_s, approach_m);
         hard.min(ahead)
     }
 
@@ -839,6 +829,8 @@ impl Planner {
     /// `hard` then also holds the static margin along its whole stopping distance, and
     /// `ahead` the moving margins over the whole braking horizon (at least
     /// `moving_horizon_s`), the obstacles going on at their velocities.
+    ///
+    /// `approach_m` is [`Self::slack`]'s approach slack; the ideal trolley keeps none.
     fn room(
         &self,
         view: &WorldView<'_>,
@@ -846,9 +838,10 @@ impl Planner {
         p1: Point2<Real>,
         v1: Vector2<Real>,
         dt_s: Real,
+        approach_m: Real,
     ) -> (Real, Real) {
         if self.profile.is_physical() {
-            return self.physical_room(view, p0, p1, v1, dt_s, 0.0);
+            return self.physical_room(view, p0, p1, v1, dt_s, approach_m);
         }
         let mid = p0 + (p1 - p0) * 0.5;
         let r = view.statics.radius_m();
@@ -1117,7 +1110,8 @@ impl Planner {
                 h = axis; // a whole hexagon turn would pass the goal's bearing: stop at it
             }
             let (p, v) = self.candidate(view, here, h, len, dt_s);
-            if v.norm() > AT_REST_MPS && self.drive_slack(view, here, p, v, dt_s) >= 0.0 {
+            if v.norm() > AT_REST_MPS && self.slack(view, here, p, v, dt_s, APPROACH_SLACK_M) >= 0.0
+            {
                 self.mode = Mode::Escape {
                     heading: h,
                     sense,
@@ -1552,7 +1546,7 @@ mod tests {
         for k in 0..24 {
             let a = k as Real * std::f32::consts::TAU / 24.0;
             let (p, v) = planner.candidate(&view, here, Vector2::new(a.cos(), a.sin()), 0.1, 0.1);
-            let (hard, _) = planner.room(&view, here, p, v, 0.1);
+            let (hard, _) = planner.room(&view, here, p, v, 0.1, 0.0);
             let mid = here + (p - here) * 0.5;
             let o = &moving[4];
             let left = o
