@@ -193,10 +193,20 @@ async fn a_device_driven_trolley_is_collected_by_its_button_and_parks_in_the_bay
     device.press(Button::Checkout);
     pay_at_till(&app, ni, Duration::from_secs(180)).await;
     until_phase(&app, ni, "ready_for_pickup", Duration::from_secs(180)).await;
-    assert_eq!(
-        device.status().phase.and_then(|p| p.phase).as_deref(),
-        Some("ready_for_pickup")
-    );
+    // The server's phase goes out on the trolley's socket after it is stored; on a busy
+    // machine the device hears it a moment after the REST view shows it.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let heard = device.status().phase.and_then(|p| p.phase);
+        if heard.as_deref() == Some("ready_for_pickup") {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the device never heard ready_for_pickup: it has {heard:?}"
+        );
+        sleep(Duration::from_millis(50)).await;
+    }
 
     // The customer takes it: the button, as the trolley socket's `button` message.
     device.press(Button::Collected);
