@@ -722,12 +722,7 @@ impl Planner {
         let mid = here + (p1 - here) * 0.5;
         let (at, _) = self.stop_samples(p1, v1, dt_s);
         view.moving.iter().zip(floors).all(|(o, &floor)| {
-            let at_mid = (o.now + o.next) * 0.5;
-            let d = o
-                .surface_at(p1, o.next)
-                .distance
-                .min(o.surface_at(mid, at_mid).distance)
-                .min(stop_gap(o, &at));
+            let d = step_gap(o, mid, p1).min(stop_gap(o, &at));
             d - r - self.moving_margin_m(o.kind) >= floor - NO_WORSE_SLACK_M
         })
     }
@@ -861,11 +856,7 @@ impl Planner {
             if lb - self.moving_margin_m(o.kind) > net.min(1.0) && lb > ahead.min(1.0) {
                 continue;
             }
-            let d = o
-                .surface_at(p1, o.next)
-                .distance
-                .min(o.surface_at(mid, at_mid).distance)
-                - r;
+            let d = step_gap(o, mid, p1) - r;
             // The margin of its kind (a scenario's `clearance` may ask for more than the
             // configured one, with no acceleration limit).
             net = net.min(d - self.moving_margin_m(o.kind));
@@ -951,12 +942,7 @@ impl Planner {
             if lb - approach_m > hard.min(1.0) && lb - reach - approach_m > ahead.min(1.0) {
                 continue;
             }
-            let d = o
-                .surface_at(p1, o.next)
-                .distance
-                .min(o.surface_at(mid, at_mid).distance)
-                - r
-                - margin;
+            let d = step_gap(o, mid, p1) - r - margin;
             let stop = stop_gap(o, &at) - r - margin;
             let closer =
                 approach_m > 0.0 && d.min(stop) < o.surface_at(p0, o.now).distance - r - margin;
@@ -1210,6 +1196,16 @@ fn free_distance(
         }
     }
     s
+}
+
+/// How close the obstacle `o` comes to the centre of a trolley stepping to `p1` this tick: at
+/// the step's middle `mid` half way through the tick, and at its end with the obstacle at
+/// `next` [m from its surface].
+fn step_gap(o: &MovingObstacle, mid: Point2<Real>, p1: Point2<Real>) -> Real {
+    let at_mid = (o.now + o.next) * 0.5;
+    o.surface_at(p1, o.next)
+        .distance
+        .min(o.surface_at(mid, at_mid).distance)
 }
 
 /// How close the obstacle `o`, going on at its velocity, comes to the centre of a trolley
