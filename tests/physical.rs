@@ -19,12 +19,12 @@ use std::time::Duration;
 use nalgebra::Point2;
 use serde_json::json;
 use tillway::device::{DeviceConfig, DeviceHandle, Protocol, TrueSample};
-use tillway::domain::demo;
 use tokio::sync::watch;
 use tokio::time::{Instant, sleep};
 
 mod support;
 
+use support::demo::bananas;
 use support::fleet::{aisle_points, fleet, fleet_dump, more_trolleys};
 use support::{Engine, TestApp};
 
@@ -355,11 +355,7 @@ async fn thirty_devices(radius_m: Option<&str>) {
     });
 
     // Checkouts one every two seconds, as customers finish, over a minute.
-    let bananas = demo::catalogue()
-        .into_iter()
-        .find(|p| p.name == "Bananas")
-        .expect("bananas");
-    let code = demo::code_to_scan(&bananas, &demo::label_layouts(), 1180).expect("a code");
+    let (_, code) = bananas();
     let started = Instant::now();
     let mut seen: BTreeMap<u32, Vec<String>> = BTreeMap::new();
     let mut counters = Vec::new();
@@ -369,7 +365,7 @@ async fn thirty_devices(radius_m: Option<&str>) {
             .post(
                 &format!("/api/v1/trolleys/{n}/bill/scans"),
                 &app.cashier(),
-                json!({"scan_id": format!("d{n}"), "code": code.short_form()}),
+                json!({"scan_id": format!("d{n}"), "code": code}),
             )
             .await;
         assert_eq!(r.status, 201, "{}", r.text);
