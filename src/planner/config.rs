@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::motion::MotionProfile;
+use super::scenario::ObstacleKind;
 use crate::geometry::Real;
 
 /// The planner's parameters.
@@ -106,6 +108,26 @@ impl PlannerConfig {
                 .max(visibility + (self.node_margin_m - self.visibility_margin_m)),
             ..self.clone()
         }
+    }
+
+    /// Room a trolley of `profile` keeps from shelves and walls [m]: its margin, grown by the
+    /// uncertainty of its pose, or this configuration's if wider.
+    pub fn static_keep_m(&self, profile: &MotionProfile) -> Real {
+        self.static_margin_m
+            .max(profile.static_margin_m + profile.uncertainty_m())
+    }
+
+    /// Room a trolley of `profile` keeps from a moving obstacle of `kind` [m]: its margin,
+    /// grown by the uncertainty of its pose, and for another trolley by that of its pose too
+    /// (the store's trolleys share one profile; a device-driven neighbour is where its noisy
+    /// pose says); or this configuration's if wider.
+    pub fn moving_keep_m(&self, profile: &MotionProfile, kind: ObstacleKind) -> Real {
+        let u = profile.uncertainty_m();
+        let own = match kind {
+            ObstacleKind::Person => profile.person_margin_m + u,
+            ObstacleKind::Trolley => profile.trolley_margin_m + 2.0 * u,
+        };
+        self.moving_margin_m.max(own)
     }
 }
 

@@ -565,22 +565,14 @@ impl Planner {
         (here + v * dt_s, v)
     }
 
-    /// Room to keep from shelves and walls [m].
+    /// Room to keep from shelves and walls [m] ([`PlannerConfig::static_keep_m`]).
     fn static_margin_m(&self) -> Real {
-        let profile = self.profile.static_margin_m + self.profile.uncertainty_m();
-        self.cfg.static_margin_m.max(profile)
+        self.cfg.static_keep_m(&self.profile)
     }
 
-    /// Room to keep from a moving obstacle of `kind` [m]: its margin, grown by the uncertainty
-    /// of this trolley's pose, and for another trolley by that of its pose too (the store's
-    /// trolleys share one profile; a device-driven neighbour is where its noisy pose says).
+    /// Room to keep from a moving obstacle of `kind` [m] ([`PlannerConfig::moving_keep_m`]).
     fn moving_margin_m(&self, kind: ObstacleKind) -> Real {
-        let u = self.profile.uncertainty_m();
-        let own = match kind {
-            ObstacleKind::Person => self.profile.person_margin_m + u,
-            ObstacleKind::Trolley => self.profile.trolley_margin_m + 2.0 * u,
-        };
-        self.cfg.moving_margin_m.max(own)
+        self.cfg.moving_keep_m(&self.profile, kind)
     }
 
     /// The speed limit of the way ahead [m/s]: on a stop leg, what still lets the trolley come
