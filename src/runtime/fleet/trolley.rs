@@ -25,9 +25,7 @@ use super::goal::Goal;
 use super::stats::TickStats;
 use super::world::{Board, MapState, Move, People};
 use crate::geometry::Real;
-use crate::geometry::shape::Obstacle;
 use crate::planner::MovingObstacle;
-use crate::planner::world::StaticWorld;
 
 /// A detour being planned off the tick: for which order, and its answer.
 type PendingDetour = (u64, oneshot::Receiver<DetourAnswer>);
@@ -299,11 +297,10 @@ fn poll_detour(pending: &mut Option<PendingDetour>) -> Option<(u64, DetourAnswer
     }
 }
 
-/// Plans, on a blocking thread, a route from `from` to `to` on the map's floor (`through` when
-/// `gated`) with a trolley-sized disc at every point of `standing`; answers the floor and the
-/// route, or `None` when there is no way round. Standing trolleys on the goal itself are left
-/// out: the goal is reached when they go. A rebuild of the route graph costs milliseconds (a
-/// second in a debug build), so only a trolley that is stuck asks for one.
+/// Plans, on a blocking thread, a route from `from` to `to` on the map's floor with the
+/// trolleys standing at `standing` ([`MapState::detour_floor`]); answers the floor and the
+/// route, or `None` when there is no way round. A rebuild of the route graph costs
+/// milliseconds (a second in a debug build), so only a trolley that is stuck asks for one.
 fn plan_detour(
     map: &Arc<MapState>,
     gated: bool,
@@ -313,19 +310,9 @@ fn plan_detour(
     standing: Vec<Point2<Real>>,
 ) -> oneshot::Receiver<DetourAnswer> {
     let (tx, rx) = oneshot::channel();
-    let map = map.clone();
-    let planner_cfg = cfg.planner.clone();
+    let (map, cfg) = (map.clone(), cfg.clone());
     tokio::task::spawn_blocking(move || {
-        let floor = if gated { &map.through } else { &map.world };
-        let r = floor.radius_m();
-        let mut obstacles = floor.obstacles().to_vec();
-        obstacles.extend(
-            standing
-                .iter()
-                .filter(|p| (*p - to).norm() > 2.0 * r)
-                .filter_map(|p| Obstacle::circle([p.x, p.y], r).ok()),
-        );
-        let world = StaticWorld::new(floor.min(), floor.max(), obstacles, r, &planner_cfg);
+        let world = map.detour_floor(gated, &cfg, to, &standing);
         let answer = world
             .route()
             .route(&world, from, to)

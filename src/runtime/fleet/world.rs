@@ -20,7 +20,7 @@ use crate::geometry::shape::{Obstacle, PolygonShape, segment_segment_distance};
 use crate::geometry::store_map::{FixtureKind, MapError, PlaceKind, StoreMap};
 use crate::planner::motion::POSE_SIGMA_K;
 use crate::planner::scenario::ObstacleKind;
-use crate::planner::{MotionProfile, MovingObstacle, StaticWorld};
+use crate::planner::{MotionProfile, MovingObstacle, PlannerConfig, StaticWorld};
 
 /// A parking or waiting spot keeps this much clearance beyond the trolley's radius [m]: enough
 /// that a trolley standing there leaves room for another to pass on one side, so spots are never
@@ -167,17 +167,55 @@ impl TillGeom {
     }
 }
 
+/// The planner configuration the floors are prepared with: routes keep the shelf margin, grown
+/// by the pose's uncertainty.
+fn route_config(cfg: &FleetConfig, profile: &MotionProfile) -> PlannerConfig {
+    cfg.planner
+        .keeping(profile.static_margin_m + profile.uncertainty_m())
+}
+
 impl MapState {
+    /// The floor a stuck trolley's detour is planned on (milliseconds: off the async threads):
+    /// the map's (`through` when `gated`) with a trolley's footprint at every point of
+    /// `standing`, but for those on the goal `to` (it is reached when they go).
+    ///
+    /// The footprints are grown by what the planner keeps from a trolley beyond what it keeps
+    /// from a shelf, and the route guide is the map's, which keeps the shelf margin: a route
+    /// round them keeps the trolley margin. With bare footprints and the bare configuration,
+    /// the detour of a trolley boxed in by three standing devices led between two of them
+    /// 1.2 m apart, 0.065 m from one, where the planner (keeping 0.18 m from each) would not
+    /// drive: it stood there for minutes (a run of the 30-device test with a real trolley's
+    /// footprint, round (28, 32)).
+    pub fn detour_floor(
+        &self,
+        gated: bool,
+        cfg: &FleetConfig,
+        to: Point2<Real>,
+        standing: &[Point2<Real>],
+    ) -> StaticWorld {
+        let floor = if gated { &self.through } else { &self.world };
+        let r = floor.radius_m();
+        let planner = route_config(cfg, &self.profile);
+        let shelf = planner.static_keep_m(&self.profile);
+        let trolley = planner.moving_keep_m(&self.profile, ObstacleKind::Trolley);
+        let grown = r + (trolley - shelf).max(0.0);
+        let mut obstacles = floor.obstacles().to_vec();
+        obstacles.extend(
+            standing
+                .iter()
+                .filter(|p| (*p - to).norm() > 2.0 * r)
+                .filter_map(|p| Obstacle::circle([p.x, p.y], grown).ok()),
+        );
+        StaticWorld::new(floor.min(), floor.max(), obstacles, r, &planner)
+    }
+
     /// Validates and prepares a map (milliseconds: call it off the async threads).
     pub fn prepare(map: StoreMap, version: u64, cfg: &FleetConfig) -> Result<Self, FleetError> {
         let mut map = map;
         map.trolley = cfg.trolley.apply(map.trolley);
         let prepared = map.validate()?;
         let profile = MotionProfile::of_trolleys(&map.trolley);
-        // Routes keep the shelf margin, grown by the pose's uncertainty.
-        let planner = cfg
-            .planner
-            .keeping(profile.static_margin_m + profile.uncertainty_m());
+        let planner = route_config(cfg, &profile);
         let world = StaticWorld::new(
             prepared.min,
             prepared.max,
@@ -839,7 +877,46 @@ fn person_now(p: &Person, now: Instant, sim_speed: f64) -> (Point2<Real>, Vector
 mod tests {
     use super::*;
     use crate::geometry::demo_store;
-    use crate::planner::PlannerConfig;
+    use crate::runtime::fleet::walkers::point_segment_distance;
+
+    /// Found by the 30-device test with a real trolley's footprint: a trolley boxed in by
+    /// three devices standing on the aisle points round it, 2 m apart, its route north between
+    /// two of them. Its detour keeps the trolley margin from every standing one (here it goes
+    /// round them), where the bare footprints let the route guide through the 1.2 m between
+    /// two of them, and the planner would not drive it.
+    #[test]
+    fn a_detour_keeps_the_trolley_margin_from_the_trolleys_standing() {
+        let mut cfg = FleetConfig::default();
+        cfg.trolley.radius_m = Some(0.4);
+        let m = MapState::prepare(demo_store(), 1, &cfg).unwrap();
+        let r = m.world.radius_m();
+        let keep = route_config(&cfg, &m.profile).moving_keep_m(&m.profile, ObstacleKind::Trolley);
+        let (from, to) = (Point2::new(27.0, 31.0), Point2::new(46.5, 35.5));
+        let standing = [
+            Point2::new(29.0, 31.0),
+            Point2::new(27.0, 33.0),
+            Point2::new(29.0, 33.0),
+        ];
+        let gap = |route: &[Point2<Real>]| {
+            let mut legs = vec![from];
+            legs.extend_from_slice(route);
+            standing
+                .iter()
+                .flat_map(|c| {
+                    legs.windows(2)
+                        .map(move |w| point_segment_distance(*c, w[0], w[1]))
+                })
+                .fold(Real::INFINITY, Real::min)
+                - 2.0 * r
+        };
+        let floor = m.detour_floor(false, &cfg, to, &standing);
+        let route = floor.route().route(&floor, from, to).expect("a way round");
+        assert!(
+            gap(&route) >= keep,
+            "{:.3} m from a standing trolley: {route:?}",
+            gap(&route)
+        );
+    }
 
     #[test]
     fn a_device_on_its_way_is_avoided_at_its_waypoint_and_standing_at_its_trail() {
