@@ -864,7 +864,7 @@ async fn issue_11_a_walker_crossing_a_moving_trolleys_way_never_stops() {
     assert!(trolley(fleet).1 > 0.5, "the trolley is on its way");
     let walker = spawn_walker(fleet, &sim_cfg, 78, speed, from, to);
     let (mut ticks, mut moving_ticks, mut closest) = (0u32, 0u32, Real::INFINITY);
-    let mut crossed_in_front = false;
+    let (mut crossed_in_front, mut pace, mut full) = (false, 0.0, false);
     while !walker.is_finished() {
         tokio::time::sleep(tick(fleet)).await;
         ticks += 1;
@@ -879,12 +879,15 @@ async fn issue_11_a_walker_crossing_a_moving_trolleys_way_never_stops() {
         closest = closest.min(dist(at, p) - R - r);
         if trolley_speed >= 0.05 {
             moving_ticks += 1;
+            // Getting up to its speed from a stand (`walkers::START_MPS2`), never slower.
             let walked = (v[0].powi(2) + v[1].powi(2)).sqrt();
             assert!(
-                (walked - speed).abs() < 1e-3,
-                "tick {ticks}: the walker at {at:?} goes {walked:.3} m/s while the trolley at \
-                 {p:?} moves at {trolley_speed:.2} m/s"
+                walked >= pace - 1e-3 && walked <= speed + 1e-3,
+                "tick {ticks}: the walker at {at:?} goes {walked:.3} m/s after {pace:.3} while \
+                 the trolley at {p:?} moves at {trolley_speed:.2} m/s"
             );
+            pace = walked;
+            full |= (walked - speed).abs() < 1e-3;
             // Crossing the trolley's way (y 20) ahead of it, within 3 m.
             crossed_in_front |= (at[1] - 20.0).abs() < 0.6 && (0.0..3.0).contains(&(at[0] - p[0]));
         }
@@ -895,12 +898,13 @@ async fn issue_11_a_walker_crossing_a_moving_trolleys_way_never_stops() {
         moving_ticks > 10,
         "the trolley moved while it walked: {moving_ticks} ticks"
     );
+    assert!(full, "the walker never got up to {speed} m/s");
     assert!(
         crossed_in_front,
         "the walker crossed the moving trolley's way ahead of it"
     );
-    // 8 m at 1.5 m/s: 5.3 s.
-    assert!(ticks <= 56, "{ticks} ticks");
+    // 8 m at 1.5 m/s, half a second of it lost getting up to speed: 5.8 s.
+    assert!(ticks <= 61, "{ticks} ticks");
     eprintln!(
         "crossed in {:.1} s, {moving_ticks} ticks beside a moving trolley at walking speed; \
          closest footprint gap {closest:.3} m",

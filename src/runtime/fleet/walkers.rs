@@ -48,6 +48,12 @@ const EPS_M: Real = 1e-4;
 const RETRY_STEPS: u32 = 5;
 /// Legs (waypoints reached) walked in one step at most [–].
 const LEGS_PER_STEP: usize = 8;
+/// How fast a walker gets going [m/s²]: from a stand to 1.5 m/s in a second, a brisk start
+/// (people reach their walking speed within a step or two). A planner therefore sees a person
+/// who sets off at the pace of the tick before, never a whole stride at full speed out of a
+/// standstill: a shopper boxed in by trolleys who stood, set off for one tick and stood again
+/// jumped 0.10–0.15 m at a trolley passing 0.37 m away, which no trolley sees coming.
+pub const START_MPS2: Real = 1.5;
 
 /// The bodies involved: the walker's, a trolley's, and the room a walker keeps between them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -473,6 +479,8 @@ pub struct Walk {
     route: VecDeque<Point2<Real>>,
     via: VecDeque<Point2<Real>>,
     speed_mps: Real,
+    /// Its pace now, up to `speed_mps` at [`START_MPS2`] [m/s].
+    pace_mps: Real,
     body: Body,
     retry: u32,
     waited_s: Real,
@@ -483,21 +491,23 @@ pub struct Walk {
 pub struct Stride {
     /// Where the walker is now [m].
     pub at: Point2<Real>,
-    /// Its velocity now, for the planners that predict it: its walking speed along the way it
-    /// goes on, zero when it waits or has arrived [m/s].
+    /// Its velocity now, for the planners that predict it: its pace along the way it goes on,
+    /// zero when it waits or has arrived [m/s].
     pub velocity: Vector2<Real>,
     /// Whether it waits for a standing trolley it has no room to pass.
     pub waiting: bool,
 }
 
 impl Walk {
-    /// A walk from `from` along `route` (the waypoints after `from`) at `speed_mps`.
+    /// A walk from a stand at `from` along `route` (the waypoints after `from`) at
+    /// `speed_mps`.
     pub fn new(from: Point2<Real>, route: Vec<Point2<Real>>, speed_mps: Real, body: Body) -> Self {
         Self {
             here: from,
             route: route.into(),
             via: VecDeque::new(),
             speed_mps: speed_mps.max(0.0),
+            pace_mps: 0.0,
             body,
             retry: 0,
             waited_s: 0.0,
@@ -520,11 +530,14 @@ impl Walk {
     }
 
     /// Walks `dt_s` on `floor` among trolleys standing at `standing` (centres; moving ones are
-    /// not given): `speed_mps · dt_s` along the route, round the standing ones, or not at all
-    /// when none leaves room (then it waits, looking for a way every few steps).
+    /// not given): `pace · dt_s` along the route, round the standing ones, or not at all when
+    /// none leaves room (then it waits, looking for a way every few steps, and sets off from a
+    /// stand again). The pace gains at most [`START_MPS2`] `· dt_s` a step, up to `speed_mps`.
     pub fn step(&mut self, floor: &StaticWorld, standing: &[Point2<Real>], dt_s: Real) -> Stride {
         let keep = self.body.keep_m();
-        let full = self.speed_mps * dt_s.max(0.0);
+        let dt_s = dt_s.max(0.0);
+        let pace = (self.pace_mps + START_MPS2 * dt_s).min(self.speed_mps);
+        let full = pace * dt_s;
         let mut budget = full;
         let mut waiting = false;
         for _ in 0..LEGS_PER_STEP {
@@ -590,13 +603,14 @@ impl Walk {
         } else if budget < full {
             self.waited_s = 0.0;
         }
+        self.pace_mps = if waiting || budget >= full { 0.0 } else { pace };
         let on = self
             .via
             .front()
             .or(self.route.front())
             .and_then(|t| (t - self.here).try_normalize(EPS_M));
         let velocity = match on {
-            Some(u) if !waiting => u * self.speed_mps,
+            Some(u) if !waiting => u * self.pace_mps,
             _ => Vector2::zeros(),
         };
         Stride {
@@ -751,8 +765,11 @@ mod tests {
         ]);
         let (from, to, c) = (p(10.0, 3.0), p(10.0, 17.0), p(10.0, 10.0));
         assert_eq!(detour(&f, &BODY, from, &[to], &[c]), Detour::Blocked);
-        // In 20.1 s the walker walks up to the comfort distance (6.1 m: 6.1 s), waits there (14 s),
-        // and walks on once the trolley is gone.
+        // In 20.1 s the walker walks up to the comfort distance (6.1 m: 6.43 s, a third of a
+        // second of it lost getting up to speed), waits there (13.67 s), and sets off from a
+        // stand once the trolley is gone (found by the 30-device test: a shopper boxed in by
+        // trolleys set off for one tick at a time, a whole 1 m/s stride out of a standstill
+        // each time, at a trolley passing 0.37 m away).
         let mut walk = Walk::new(from, vec![to], 1.0, BODY);
         let mut s = walk.step(&f, &[c], 0.1);
         for _ in 0..200 {
@@ -761,9 +778,15 @@ mod tests {
         }
         assert!(s.waiting && s.velocity == Vector2::zeros());
         assert!(BODY.gap_m(s.at, c) < BODY.comfort_m + 0.01, "{:?}", s.at);
-        assert!((walk.waited_s() - 14.0).abs() < 0.15, "{}", walk.waited_s());
+        assert!(
+            (walk.waited_s() - 13.67).abs() < 0.15,
+            "{}",
+            walk.waited_s()
+        );
+        let before = walk.here();
         let s = walk.step(&f, &[], 0.1);
-        assert!(!s.waiting && (s.velocity.norm() - 1.0).abs() < 1e-5);
+        assert!(!s.waiting && (s.velocity.norm() - 0.15).abs() < 1e-5);
+        assert!(((s.at - before).norm() - 0.015).abs() < 1e-5, "{:?}", s.at);
     }
 
     #[test]
@@ -823,7 +846,7 @@ mod tests {
     }
 
     #[test]
-    fn a_walk_keeps_its_speed_and_the_comfort_distance_at_every_step() {
+    fn a_walk_gets_up_to_its_speed_and_keeps_it_and_the_comfort_distance() {
         let f = floor(vec![shelf(7.0, 7.0, 9.35, 13.0)]);
         let (from, to, c) = (p(10.0, 5.0), p(10.0, 15.0), p(10.0, 10.0));
         let mut walk = Walk::new(from, vec![to], 1.5, BODY);
@@ -836,17 +859,25 @@ mod tests {
             assert!(!s.waiting);
             assert!(BODY.gap_m(s.at, c) >= BODY.comfort_m, "{:?}", s.at);
             if !walk.done() {
-                // A whole stride every step (corners are cut inside one only by their chord).
-                assert!((s.at - last).norm() > 0.14, "{:?} → {:?}", last, s.at);
-                assert!((s.velocity.norm() - 1.5).abs() < 1e-4);
+                // 0.15 m/s more every step from a stand, then a whole stride every step
+                // (corners are cut inside one only by their chord).
+                let pace = (0.15 * steps as Real).min(1.5);
+                assert!(
+                    (s.at - last).norm() > pace * 0.1 - 0.01,
+                    "step {steps}: {:?} → {:?}",
+                    last,
+                    s.at
+                );
+                assert!((s.velocity.norm() - pace).abs() < 1e-4, "step {steps}");
             }
             last = s.at;
         }
         assert_eq!(walk.here(), to);
-        // Moving trolleys are not given to the walk: it walks straight through where they are.
+        // Moving trolleys are not given to the walk: it walks straight through where they are,
+        // setting off at 0.15 m/s, 1.5 cm in its first tenth of a second.
         let mut walk = Walk::new(from, vec![to], 1.5, BODY);
         let s = walk.step(&f, &[], 0.1);
-        assert!((s.at - p(10.0, 5.15)).norm() < 1e-4 && (s.velocity.y - 1.5).abs() < 1e-4);
+        assert!((s.at - p(10.0, 5.015)).norm() < 1e-4 && (s.velocity.y - 0.15).abs() < 1e-4);
     }
 
     #[test]
