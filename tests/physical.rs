@@ -10,6 +10,15 @@
 //! trolleys' ticks, which is not what a store's server does either. Every breach of a margin is
 //! printed as it happens (`--nocapture` shows them live), and all of them again when it fails.
 //!
+//! The server runs in this binary, so it runs as optimised as the binary is built, and it must
+//! be built as a store runs it: in a debug build one planning tick of one trolley takes 50 ms
+//! to 1 s (nalgebra's generic maths unoptimised; rustc shares the dependencies' unoptimised
+//! generic code at `opt-level` 0 and 1), thirty of them fall seconds behind the clock on two
+//! workers, the devices run on past their last waypoints, and what breaks is the build, not the
+//! planner. Both tests are still ignored, and not in CI: in the release build they pass some
+//! runs and not others (a shopper overtaking a device-driven trolley near till 1 walks into it;
+//! see docs/testing.md).
+//!
 //! `cargo test --release --test physical -- --ignored --nocapture`
 
 use std::collections::BTreeMap;
@@ -119,14 +128,8 @@ fn encounter(p: [f64; 2], u: [f64; 2], c: [f64; 2], v: [f64; 2]) -> String {
 }
 
 /// Issue 11's acceptance test, with the demo map's footprint (radius 0.25 m).
-///
-/// Not in the default run: it passed every run after the planner fixes of 2026-12-18 (release
-/// and debug), but its twin below failed once in a debug build, all its breaches in one burst
-/// of ten seconds, the server's poses half a metre behind the devices (the server's ticks late,
-/// it seems, not the planner's choices). Until that is understood, run them with
-/// `cargo test --release --test physical -- --ignored --nocapture`.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "issue 11: one debug run of the twin broke the margins in a burst; run explicitly"]
+#[ignore = "issue 11: passes some release runs, not all; run explicitly (see the module's docs)"]
 async fn thirty_physical_trolleys_among_shoppers_keep_their_margins_and_all_get_paid() {
     thirty_devices(None).await;
 }
