@@ -713,8 +713,9 @@ impl Planner {
         let r = view.statics.radius_m();
         let mid = here + (p1 - here) * 0.5;
         let (at, _) = self.stop_samples(p1, v1, dt_s);
+        let theirs = self.braking_neighbour(dt_s);
         view.moving.iter().zip(floors).all(|(o, &floor)| {
-            let d = step_gap(o, mid, p1).min(stop_gap(o, &at));
+            let d = step_gap(o, mid, p1).min(stop_gap(o, &at, (&theirs, dt_s)));
             d - r - self.moving_margin_m(o.kind) >= floor - NO_WORSE_SLACK_M
         })
     }
@@ -881,6 +882,18 @@ impl Planner {
         static_room(w, p, stop) - margin_m
     }
 
+    /// How a braking neighbour (see [`MovingObstacle::braking`]) is predicted to stop from
+    /// where it is now: a trolley like this one, whose own planner keeps clear its stop from
+    /// the end of its next step (that step, then its reaction time: `t_r + dt` before it
+    /// brakes). Counted from the end of its step instead, that stop came one step too far,
+    /// and the trolley ahead still fled from it.
+    fn braking_neighbour(&self, dt_s: Real) -> MotionProfile {
+        MotionProfile {
+            reaction_s: self.profile.reaction_s + dt_s,
+            ..self.profile
+        }
+    }
+
     /// The trolley's stop from `p1` at `v1`, sampled: it goes on for the reaction time, then
     /// brakes; over the braking horizon (at least `moving_horizon_s`) [s, m]. And that
     /// horizon [s].
@@ -919,6 +932,7 @@ impl Planner {
         let mut hard = static_room(view.statics, p0, p1) - margin;
         hard = hard.min(self.braking_room(view.statics, p1, v1, margin));
         let (at, horizon) = self.stop_samples(p1, v1, dt_s);
+        let theirs = self.braking_neighbour(dt_s);
         let travel = (at[HORIZON_SAMPLES].1 - p1).norm();
         let mut ahead = Real::INFINITY;
         for o in view.moving {
@@ -935,7 +949,7 @@ impl Planner {
                 continue;
             }
             let d = step_gap(o, mid, p1) - r - margin;
-            let stop = stop_gap(o, &at) - r - margin;
+            let stop = stop_gap(o, &at, (&theirs, dt_s)) - r - margin;
             let closer =
                 approach_m > 0.0 && d.min(stop) < o.surface_at(p0, o.now).distance - r - margin;
             let extra = if closer { approach_m } else { 0.0 };
@@ -1200,13 +1214,28 @@ fn step_gap(o: &MovingObstacle, mid: Point2<Real>, p1: Point2<Real>) -> Real {
         .min(o.surface_at(mid, at_mid).distance)
 }
 
-/// How close the obstacle `o`, going on at its velocity, comes to the centre of a trolley
-/// stopping along `at` (see `Planner::stop_samples`): over the horizon, its bounding circle
-/// against the stop, piece by piece (exact for discs, which people and trolleys are; a polygon
-/// counts as its bounding circle there, on the safe side) [m from its surface].
-fn stop_gap(o: &MovingObstacle, at: &[(Real, Point2<Real>)]) -> Real {
-    let (c, bound_r) = o.bounding_circle_at(o.next);
-    let rel = |(t, q): (Real, Point2<Real>)| q - (c + o.velocity * t);
+/// How close the obstacle `o` comes to the centre of a trolley stopping along `at` (see
+/// `Planner::stop_samples`): over the horizon, its bounding circle against the stop, piece by
+/// piece (exact for discs, which people and trolleys are; a polygon counts as its bounding
+/// circle there, on the safe side) [m from its surface]. The obstacle goes on at its velocity,
+/// or, if it brakes, stops as `theirs` does: the trolley behind another is the one to brake
+/// (the rule of responsibility-sensitive safety), so the one ahead need not flee from it.
+fn stop_gap(
+    o: &MovingObstacle,
+    at: &[(Real, Point2<Real>)],
+    (theirs, dt_s): (&MotionProfile, Real),
+) -> Real {
+    let (now, bound_r) = o.bounding_circle_at(o.now);
+    let (next, _) = o.bounding_circle_at(o.next);
+    // Where it is `t` after the step [m]: a braking one from where it is now, `dt` earlier.
+    let centre = |t: Real| {
+        if o.brakes {
+            now + theirs.braking_offset(o.velocity, t + dt_s)
+        } else {
+            next + o.velocity * t
+        }
+    };
+    let rel = |(t, q): (Real, Point2<Real>)| q - centre(t);
     at.windows(2)
         .map(|w| segment_origin_distance(rel(w[0]), rel(w[1])) - bound_r)
         .fold(Real::INFINITY, Real::min)
@@ -1556,5 +1585,84 @@ mod tests {
             after > before - 0.02,
             "{before:.3} → {after:.3} m from the standing trolley"
         );
+    }
+
+    /// Found by the 30-device test with a real trolley's footprint, replayed here: two
+    /// trolleys of the fleet driving up the same aisle, the one behind faster, among trolleys
+    /// standing at the tills' ends. Predicted at constant velocity over its whole braking
+    /// horizon, the one behind seemed bound to run into the one ahead, which fled from it
+    /// sideways into a standing trolley's margin (0.163 m from it, 0.18 m kept). The one
+    /// behind brakes for the one ahead, as its own planner has it do.
+    #[test]
+    fn a_fleet_trolley_coming_up_behind_is_predicted_to_brake() {
+        let cfg = PlannerConfig::default();
+        let map = demo_store().validate().unwrap();
+        let r = 0.4;
+        let world = StaticWorld::new(map.min, map.max, map.obstacles, r, &cfg);
+        let profile = MotionProfile::of_trolleys(&TrolleyProfile {
+            radius_m: r,
+            ..TrolleyProfile::default()
+        });
+        let planner = |from: Point2<Real>, v: Vector2<Real>, goal: Point2<Real>| {
+            let mut p = Planner::new(cfg.clone(), FieldKind::Improved, from, profile);
+            p.set_goal(&world, goal, 0.5).unwrap();
+            p.set_state(from, v);
+            p
+        };
+        let mut ahead = planner(
+            Point2::new(6.828, 7.058),
+            Vector2::new(0.08, 1.0),
+            Point2::new(9.0, 33.0),
+        );
+        let mut behind = planner(
+            Point2::new(6.75, 5.029),
+            Vector2::new(0.09, 0.96),
+            Point2::new(7.0, 9.0),
+        );
+        let disc = |at: Point2<Real>, v: Vector2<Real>| {
+            let shape = Obstacle::circle([0.0, 0.0], r).unwrap();
+            MovingObstacle::new(
+                shape,
+                at.coords,
+                at.coords + v * 0.1,
+                v,
+                ObstacleKind::Trolley,
+            )
+            .braking()
+        };
+        let standing: Vec<MovingObstacle> = [(6.99, 8.99), (7.9, 6.5), (9.0, 9.0), (7.0, 11.0)]
+            .into_iter()
+            .chain([(9.0, 11.0)])
+            .map(|(x, y)| disc(Point2::new(x, y), Vector2::zeros()))
+            .collect();
+        let keep = ahead.moving_margin_m(ObstacleKind::Trolley);
+        for step in 0..40 {
+            let (a, b) = (
+                (ahead.pos(), ahead.velocity()),
+                (behind.pos(), behind.velocity()),
+            );
+            for (me, other) in [(&mut ahead, b), (&mut behind, a)] {
+                let mut moving = standing.clone();
+                moving.push(disc(other.0, other.1));
+                let view = WorldView {
+                    statics: &world,
+                    moving: &moving,
+                };
+                me.step(&view, 0.1);
+                for o in &standing {
+                    let gap = o.surface_at(me.pos(), o.now).distance - r;
+                    assert!(
+                        gap >= keep - 2e-3,
+                        "step {step}: {gap:.3} m from a standing trolley, at {:?}",
+                        me.pos()
+                    );
+                }
+            }
+            let between = (ahead.pos() - behind.pos()).norm() - 2.0 * r;
+            assert!(
+                between >= keep - 2e-3,
+                "step {step}: the two {between:.3} m apart"
+            );
+        }
     }
 }

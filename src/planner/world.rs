@@ -42,6 +42,10 @@ pub struct MovingObstacle {
     pub velocity: Vector2<Real>,
     /// Person or trolley.
     pub kind: ObstacleKind,
+    /// Whether it brakes for what is ahead of it, as a trolley of the fleet does: its stop is
+    /// then predicted as a braking one (see [`Self::braking`]); otherwise it goes on at its
+    /// velocity.
+    pub brakes: bool,
     center: Point2<Real>,
     bound_r: Real,
 }
@@ -62,9 +66,20 @@ impl MovingObstacle {
             next,
             velocity,
             kind,
+            brakes: false,
             center,
             bound_r,
         }
+    }
+
+    /// The same obstacle, known to brake for what is in its way: a trolley of the fleet, whose
+    /// own planner keeps its stop clear. Predicting it at constant velocity over a whole
+    /// braking horizon had the trolley ahead flee from the one behind it, which brakes anyway.
+    /// People are never assumed to brake.
+    #[must_use]
+    pub fn braking(mut self) -> Self {
+        self.brakes = true;
+        self
     }
 
     /// A sensed obstacle, predicted at constant velocity over a step of `dt_s`.

@@ -729,6 +729,7 @@ impl Board {
     /// twice: at the waypoint, moving with its velocity, and standing at its last reported
     /// position (its trail): the device is somewhere between them, a round trip behind the plan,
     /// and a device that lags more is still at its trail, not where its velocity would take it.
+    /// Every trolley of the fleet brakes for what is in its way (see `MovingObstacle::braking`).
     pub fn neighbours(
         &self,
         me: usize,
@@ -750,13 +751,16 @@ impl Board {
                 .map(|t| (t, Vector2::zeros()));
             for (p, v) in std::iter::once((e.pos, e.vel)).chain(trail) {
                 if let Ok(shape) = Obstacle::circle([0.0, 0.0], radius) {
-                    out.push(MovingObstacle::new(
-                        shape,
-                        p.coords,
-                        p.coords + v * dt_s,
-                        v,
-                        ObstacleKind::Trolley,
-                    ));
+                    out.push(
+                        MovingObstacle::new(
+                            shape,
+                            p.coords,
+                            p.coords + v * dt_s,
+                            v,
+                            ObstacleKind::Trolley,
+                        )
+                        .braking(),
+                    );
                 }
             }
         }
