@@ -20,7 +20,7 @@ use tokio::time::{MissedTickBehavior, interval, sleep};
 
 use super::config::SimConfig;
 use super::error::FleetError;
-use super::walkers::{Body, STANDING_MPS, Walk};
+use super::walkers::{Body, Overtaking, Walk};
 use super::{DriveMode, Fleet, PersonReport};
 use crate::domain::till_queue::TillId;
 use crate::domain::trip::TripPhase;
@@ -407,29 +407,25 @@ pub async fn walk(
     let range = body.keep_m() + speed_mps * dt + STANDING_RANGE_M;
     let mut tick = interval(Duration::from_millis(fc.tick_ms.max(1)));
     tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
-    let mut standing = Vec::new();
-    let mut heading = Vector2::zeros();
+    let (mut standing, mut overtaking) = (Vec::new(), Overtaking::default());
     while !walk.done() {
         tick.tick().await;
         standing.clear();
-        let here = walk.here();
+        let (here, bearing) = (walk.here(), walk.bearing());
         for e in fleet.board() {
             if (e.pos - here).norm() > range {
+                overtaking.forget(e.trolley);
                 continue;
             }
-            // Standing or creeping, or ahead and slower along the walker's way: a walker walks
-            // round it as round a standing one (where it is now), never into its back or side.
-            // One coming at the walker or across at speed is its planner's to give way to.
-            let catching_up = (e.pos - here).dot(&heading) > 0.0
-                && (0.0..speed_mps - OVERTAKE_MPS).contains(&e.vel.dot(&heading));
-            if e.vel.norm() >= CREEPING_MPS.max(STANDING_MPS) && !catching_up {
-                continue;
-            }
-            standing.push(e.pos);
-            standing.extend(e.trail.filter(|t| (t - e.pos).norm() > 1e-3));
+            // Where the board has it, and its last pose when that is elsewhere.
+            let trail = e.trail.filter(|t| (t - e.pos).norm() > 1e-3);
+            let seen = [e.pos, trail.unwrap_or(e.pos)];
+            let seen = &seen[..1 + usize::from(trail.is_some())];
+            let keep = body.keep_m();
+            let (n, v) = (e.trolley, e.vel);
+            overtaking.walk_round(&mut standing, n, here, bearing, speed_mps, seen, v, keep);
         }
         let s = walk.step(floor, &standing, dt);
-        heading = s.velocity.try_normalize(1e-6).unwrap_or(heading);
         fleet.report_people(
             source,
             &[PersonReport {
@@ -518,13 +514,6 @@ async fn walk_minding_trolleys(
 /// A walker looks for standing trolleys this far beyond the comfort distance and its stride
 /// [m]: a way is checked again every tick, so one farther ahead is met in time.
 const STANDING_RANGE_M: Real = 6.0;
-/// A trolley ahead that moves on slower than the walker by at least this is one the walker
-/// catches up with, and walks round [m/s].
-const OVERTAKE_MPS: Real = 0.1;
-/// A trolley slower than this is walked round as a standing one, where it is now [m/s]: one
-/// creeping out of a squeeze or settling at a refuge has no room left to give way, and a
-/// person goes round a trolley that barely moves rather than into it.
-const CREEPING_MPS: Real = 0.3;
 /// A walker blocked this long gives up its walk [s, simulated].
 const GIVE_UP_S: Real = 20.0;
 

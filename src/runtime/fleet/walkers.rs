@@ -12,8 +12,9 @@
 //! between (a row of parked ones) are gone round as one group. With no room on either side (a
 //! trolley filling an aisle) the walker waits; it never walks into a standing trolley, and one
 //! that comes to a stand closer than the comfort distance is walked away from, never towards.
-//! `sim::walk` also hands over, as standing where it is now, a trolley ahead that the walker is
-//! catching up with: people go round what they overtake, never into its back.
+//! A trolley the walker overtakes is walked round too, where it is and where it will be over
+//! the next second ([`Overtaking::walk_round`]): people go round what they overtake, never into its back
+//! or across its way just ahead of it.
 //!
 //! Rejected: stopping whenever a trolley is near (the old rule: a shopper stood in front of a
 //! trolley that was giving way to them, each waiting for the other, and gave up after 20 s);
@@ -54,6 +55,100 @@ const LEGS_PER_STEP: usize = 8;
 /// standstill: a shopper boxed in by trolleys who stood, set off for one tick and stood again
 /// jumped 0.10–0.15 m at a trolley passing 0.37 m away, which no trolley sees coming.
 pub const START_MPS2: Real = 1.5;
+
+/// A trolley slower than this is walked round as a standing one, where it is now [m/s]: one
+/// creeping out of a squeeze or settling at a refuge has no room left to give way, and a
+/// person goes round a trolley that barely moves rather than into it.
+pub const CREEPING_MPS: Real = 0.3;
+/// A trolley going the walker's way slower than the walker by at least this is one the walker
+/// overtakes, and walks round [m/s] (for as long as it stays that much slower).
+pub const OVERTAKE_MPS: Real = 0.1;
+/// A trolley goes the walker's way when its heading is within 30° of the walker's bearing, this
+/// cosine [–]; one going more across is crossing (a trolley giving way to a walker by turning
+/// off at 54° was taken for one to overtake, and the walker went round it on the side it was
+/// turning to).
+const OVERTAKE_COS: Real = 0.866;
+/// A trolley being overtaken is walked round where it is and where it will be over this long
+/// [s], in [`OVERTAKE_STEPS`] steps.
+pub const OVERTAKE_AHEAD_S: Real = 1.0;
+/// Steps of [`OVERTAKE_AHEAD_S`] [–].
+const OVERTAKE_STEPS: usize = 4;
+
+/// The trolleys one walker is overtaking, by number: an overtake lasts from when the walker
+/// comes up behind a trolley going its way until it is past it, even where its own way turns
+/// across the trolley's meanwhile (see [`Overtaking::walk_round`]).
+#[derive(Debug, Clone, Default)]
+pub struct Overtaking {
+    trolleys: Vec<u32>,
+}
+
+impl Overtaking {
+    /// Adds to `standing` the places the walker at `here` walks round trolley `trolley` at, as
+    /// round a standing one; the trolley is seen at `seen` (where the board has it, and where
+    /// it last reported itself: it is somewhere between) moving at `velocity`. The walker means
+    /// to go along `bearing` (a unit vector, its [`Walk::bearing`]: the way its route goes, not
+    /// the way a detour takes it) at `speed_mps`. Adds nothing for a trolley it walks on past.
+    ///
+    /// - A trolley that stands or creeps (slower than [`CREEPING_MPS`]) is walked round where
+    ///   it is seen.
+    /// - One the walker overtakes is walked round where it is seen and where it will be over
+    ///   the next [`OVERTAKE_AHEAD_S`]. The overtake begins when the trolley is ahead on the
+    ///   walker's way, going that way (within 30° of its bearing) slower than the walker by at
+    ///   least [`OVERTAKE_MPS`]. It lasts while the trolley stays that much slower and the
+    ///   walker is not yet `keep_m` (its [`Body::keep_m`]) ahead of it, along the trolley's own
+    ///   way, at any place it is seen. People go round what they overtake, never into its back;
+    ///   once level they go on round rather than cutting back across its side, and they cross
+    ///   its way only ahead of where it is going. A walker that dropped the trolley on drawing
+    ///   level, or went round only where it stood that tick, turned into the side of one doing
+    ///   0.4 m/s at a lane mouth, 0.24 m deep.
+    /// - One coming at the walker or across its way at speed is its planner's to give way to.
+    #[allow(clippy::too_many_arguments)]
+    pub fn walk_round(
+        &mut self,
+        standing: &mut Vec<Point2<Real>>,
+        trolley: u32,
+        here: Point2<Real>,
+        bearing: Vector2<Real>,
+        speed_mps: Real,
+        seen: &[Point2<Real>],
+        velocity: Vector2<Real>,
+        keep_m: Real,
+    ) {
+        let speed = velocity.norm();
+        if speed < CREEPING_MPS.max(STANDING_MPS) {
+            standing.extend_from_slice(seen);
+            return;
+        }
+        let slower = speed < speed_mps - OVERTAKE_MPS;
+        let along = velocity.dot(&bearing);
+        let was = self.trolleys.contains(&trolley);
+        let overtaken = slower
+            && if was {
+                let way = velocity / speed;
+                seen.iter().any(|p| (p - here).dot(&way) > -keep_m)
+            } else {
+                along >= OVERTAKE_COS * speed && seen.iter().any(|p| (p - here).dot(&bearing) > 0.0)
+            };
+        if overtaken != was {
+            if overtaken {
+                self.trolleys.push(trolley);
+            } else {
+                self.forget(trolley);
+            }
+        }
+        if overtaken {
+            for k in 0..=OVERTAKE_STEPS {
+                let t = OVERTAKE_AHEAD_S * k as Real / OVERTAKE_STEPS as Real;
+                standing.extend(seen.iter().map(|p| p + velocity * t));
+            }
+        }
+    }
+
+    /// Ends any overtake of trolley `trolley` (one out of sight).
+    pub fn forget(&mut self, trolley: u32) {
+        self.trolleys.retain(|&t| t != trolley);
+    }
+}
 
 /// The bodies involved: the walker's, a trolley's, and the room a walker keeps between them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -524,6 +619,15 @@ impl Walk {
         self.route.is_empty() && self.via.is_empty()
     }
 
+    /// The way it means to go: the unit vector from where it is to its route's next waypoint,
+    /// whatever detour it walks round a trolley now; zero once arrived.
+    pub fn bearing(&self) -> Vector2<Real> {
+        self.route
+            .iter()
+            .find_map(|w| (w - self.here).try_normalize(1e-6))
+            .unwrap_or_else(Vector2::zeros)
+    }
+
     /// How long it has been waiting without a step [s].
     pub fn waited_s(&self) -> Real {
         self.waited_s
@@ -878,6 +982,118 @@ mod tests {
         let mut walk = Walk::new(from, vec![to], 1.5, BODY);
         let s = walk.step(&f, &[], 0.1);
         assert!((s.at - p(10.0, 5.015)).norm() < 1e-4 && (s.velocity.y - 0.15).abs() < 1e-4);
+    }
+
+    #[test]
+    fn a_trolley_is_walked_round_while_it_stands_or_is_being_overtaken() {
+        let (here, north, keep) = (p(10.0, 10.0), Vector2::new(0.0, 1.0), BODY.keep_m());
+        let v = |vx: Real, vy: Real| Vector2::new(vx, vy);
+        let places = |o: &mut Overtaking, bearing: Vector2<Real>, seen: &[Point2<Real>], vel| {
+            let mut standing = Vec::new();
+            o.walk_round(&mut standing, 7, here, bearing, 1.0, seen, vel, keep);
+            standing
+        };
+        let round = |at: Point2<Real>, vel: Vector2<Real>| {
+            !places(&mut Overtaking::default(), north, &[at], vel).is_empty()
+        };
+        // Standing or creeping: where it is, whichever way the walker goes.
+        let mut o = Overtaking::default();
+        assert_eq!(
+            places(&mut o, north, &[p(10.0, 12.0)], v(0.0, 0.0)),
+            [p(10.0, 12.0)]
+        );
+        let creeping = [p(9.0, 9.0), p(9.0, 8.9)];
+        assert_eq!(
+            places(&mut o, Vector2::zeros(), &creeping, v(0.2, 0.0)),
+            creeping
+        );
+        // Ahead on the walker's way, going that way slower: walked round where it is seen and
+        // where it will be a second on.
+        let ahead = places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.4));
+        assert_eq!(ahead.len(), OVERTAKE_STEPS + 1);
+        assert_eq!(ahead.first(), Some(&p(10.0, 11.0)));
+        assert!((ahead.last().unwrap() - p(10.0, 11.4)).norm() < 1e-9);
+        // Level beside or just passed but not seen before: not one being overtaken.
+        assert!(!round(p(9.1, 10.0), v(0.0, 0.4)));
+        // Once overtaken: still while level, just passed, and after the walker has turned
+        // across the trolley's way, until it is past it by the kept distance.
+        for at in [p(9.1, 10.0), p(9.1, 9.2), p(9.1, 10.0 - keep + 0.01)] {
+            assert!(
+                !places(&mut o, north, &[at], v(0.0, 0.4)).is_empty(),
+                "{at:?}"
+            );
+        }
+        let west = Vector2::new(-1.0, 0.0);
+        assert!(!places(&mut o, west, &[p(10.5, 9.5)], v(0.0, 0.4)).is_empty());
+        let seen = [p(9.1, 10.0 - keep - 0.01), p(9.1, 9.5)];
+        assert_eq!(
+            places(&mut o, north, &seen, v(0.0, 0.4)).len(),
+            2 * (OVERTAKE_STEPS + 1)
+        );
+        assert!(places(&mut o, north, &[p(9.1, 10.0 - keep - 0.01)], v(0.0, 0.4)).is_empty());
+        // Over: seen level again, it is not overtaken again.
+        assert!(places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.4)).is_empty());
+        // One that speeds up to the walker's pace ends the overtake; so does losing sight of it.
+        assert!(!places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.4)).is_empty());
+        assert!(places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.95)).is_empty());
+        assert!(places(&mut o, north, &[p(10.0, 10.5)], v(0.0, 0.4)).len() > 1);
+        o.forget(7);
+        assert!(places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.4)).is_empty());
+        // Coming at the walker, crossing its way, or as fast as it: the trolley's planner's
+        // business.
+        assert!(!round(p(10.0, 12.0), v(0.0, -0.4)));
+        assert!(!round(p(9.0, 10.5), v(0.6, 0.0)));
+        assert!(!round(p(9.0, 10.5), v(0.345, 0.254)));
+        assert!(round(p(9.0, 10.5), v(0.15, 0.4)));
+        assert!(!round(p(10.0, 11.0), v(0.0, 0.95)));
+        // A walker with nowhere to go overtakes nothing.
+        let mut o = Overtaking::default();
+        assert!(places(&mut o, Vector2::zeros(), &[p(10.0, 11.0)], v(0.0, 0.4)).is_empty());
+    }
+
+    /// The smallest footprint gap, on true positions, between a walker at 1.0 m/s overtaking a
+    /// trolley at 0.4 m/s up a corridor and turning across its way, towards `to_x`, `turn_m`
+    /// beyond where the trolley started. The walker sees the trolley as the live store shows
+    /// it: at its waypoint, 0.2 s ahead of where it is, and at its last pose, 0.15 s behind.
+    fn overtaking_gap(turn_m: Real, to_x: Real) -> Real {
+        let f = floor(vec![]);
+        let v = Vector2::new(0.0, 0.4);
+        let mut trolley = p(10.0, 4.0);
+        let route = vec![p(10.0, 4.0 + turn_m), p(to_x, 4.0 + turn_m)];
+        let mut walk = Walk::new(p(10.0, 1.0), route, 1.0, BODY);
+        let (mut overtaking, mut gap) = (Overtaking::default(), Real::INFINITY);
+        for _ in 0..400 {
+            let seen = [trolley + v * 0.2, trolley - v * 0.15];
+            let keep = BODY.keep_m();
+            let mut standing = Vec::new();
+            let (here, bearing) = (walk.here(), walk.bearing());
+            overtaking.walk_round(&mut standing, 1, here, bearing, 1.0, &seen, v, keep);
+            let s = walk.step(&f, &standing, 0.1);
+            trolley += v * 0.1;
+            gap = gap.min(BODY.gap_m(s.at, trolley));
+            if walk.done() {
+                break;
+            }
+        }
+        assert!(walk.done(), "the walker never arrived");
+        gap
+    }
+
+    #[test]
+    fn a_walker_overtaking_a_slow_trolley_goes_on_round_it_before_turning_across_its_way() {
+        // Turning either way, from just past the trolley to well beyond where it is overtaken.
+        // Going round only where it stood each tick came within 0.104 m of it (turning 7.25 m
+        // on); dropping it once level, within 0.213 m.
+        for i in 0..25 {
+            for to_x in [4.0, 16.0] {
+                let turn_m = 2.0 + 0.25 * i as Real;
+                let gap = overtaking_gap(turn_m, to_x);
+                assert!(
+                    gap >= BODY.comfort_m - 0.05,
+                    "turn at {turn_m} m towards x {to_x}: gap {gap:.3} m"
+                );
+            }
+        }
     }
 
     #[test]
