@@ -243,6 +243,28 @@ impl From<crate::runtime::reports::ReportsError> for ApiError {
     }
 }
 
+impl From<crate::runtime::map::MapUpdateError> for ApiError {
+    fn from(e: crate::runtime::map::MapUpdateError) -> Self {
+        use crate::runtime::map::MapUpdateError as E;
+        match e {
+            E::Invalid(m) => ApiError::Invalid(m.to_string()),
+            E::Db(d) => d.into(),
+            e @ E::Closed => ApiError::Unavailable(e.to_string()),
+        }
+    }
+}
+
+impl From<crate::runtime::simulations::SimError> for ApiError {
+    fn from(e: crate::runtime::simulations::SimError) -> Self {
+        use crate::runtime::simulations::SimError as E;
+        match e {
+            E::Plan(p) => ApiError::Invalid(p.to_string()),
+            e @ E::Busy(_) => ApiError::Unavailable(e.to_string()),
+            e @ E::Failed(_) => ApiError::Internal(e.into()),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     //! The mappings whose status, text or headers http supplies rather than the runtime error,
@@ -319,5 +341,17 @@ mod tests {
         assert_eq!((s, d), (503, None));
         let (s, d, _) = answer(DeviceError::TrolleyExists(4)).await;
         assert_eq!((s, d.as_deref()), (409, Some("trolley 4 already exists")));
+    }
+
+    #[tokio::test]
+    async fn a_busy_planner_and_a_closing_map_are_unavailable() {
+        use crate::runtime::map::MapUpdateError;
+        use crate::runtime::simulations::SimError;
+        let (s, d, _) = answer(SimError::Busy(2)).await;
+        assert_eq!((s, d), (503, None));
+        let (s, d, _) = answer(MapUpdateError::Closed).await;
+        assert_eq!((s, d), (503, None));
+        let (s, _, _) = answer(MapUpdateError::Db(sqlx::Error::PoolClosed)).await;
+        assert_eq!(s, 503, "as every route answers a closed pool");
     }
 }

@@ -16,7 +16,7 @@ use super::simulations::SVG;
 use crate::db::Db;
 use crate::geometry::store_map::{StoreMap, TrolleyProfile};
 use crate::http::error::ApiError;
-use crate::runtime::map::{CurrentMap, MapUpdateError, StoreMapHandle};
+use crate::runtime::map::{CurrentMap, StoreMapHandle};
 use crate::state::AppState;
 
 /// `/api/v1/map`, `/api/v1/map.svg`.
@@ -67,12 +67,8 @@ async fn replace(
     AppJson(map): AppJson<StoreMap>,
 ) -> Result<Response, ApiError> {
     let actor = super::actor::actor_of(&admin.0, &sessions);
-    match handle.replace(&db, map, &actor).await {
-        Ok(c) => Ok(body(&c)),
-        Err(MapUpdateError::Invalid(e)) => Err(ApiError::Invalid(e.to_string())),
-        Err(MapUpdateError::Db(e)) => Err(e.into()),
-        Err(e @ MapUpdateError::Closed) => Err(ApiError::Unavailable(e.to_string())),
-    }
+    let c = handle.replace(&db, map, &actor).await?;
+    Ok(body(&c))
 }
 
 async fn figure(State(map): State<StoreMapHandle>, _auth: Auth) -> Result<Response, ApiError> {

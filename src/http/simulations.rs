@@ -17,7 +17,7 @@ use super::auth::{Allowed, Planners};
 use super::extract::AppQuery;
 use crate::http::error::ApiError;
 use crate::planner::FieldKind;
-use crate::runtime::simulations::{SimError, SimOutput, Simulations};
+use crate::runtime::simulations::{SimOutput, Simulations};
 use crate::state::AppState;
 
 /// The media type of the figure.
@@ -59,11 +59,8 @@ async fn simulate(
     body: Bytes,
 ) -> Result<Response, ApiError> {
     let figure = wants_svg(&headers);
-    match simulations.run(body, query.planner, figure).await {
-        Ok(SimOutput::Result(r)) => Ok(Json(r).into_response()),
-        Ok(SimOutput::Svg(svg)) => Ok(([(CONTENT_TYPE, SVG)], svg).into_response()),
-        Err(SimError::Plan(e)) => Err(ApiError::Invalid(e.to_string())),
-        Err(e @ SimError::Busy(_)) => Err(ApiError::Unavailable(e.to_string())),
-        Err(e @ SimError::Failed(_)) => Err(ApiError::Internal(e.into())),
-    }
+    Ok(match simulations.run(body, query.planner, figure).await? {
+        SimOutput::Result(r) => Json(r).into_response(),
+        SimOutput::Svg(svg) => ([(CONTENT_TYPE, SVG)], svg).into_response(),
+    })
 }
