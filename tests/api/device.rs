@@ -16,6 +16,7 @@ use tokio::sync::broadcast::error::RecvError;
 use tokio::time::{Instant, sleep};
 use tokio_util::task::AbortOnDropHandle;
 
+use crate::support::fleet::fleet;
 use crate::support::{TestApp, fill_and_check_out, on_both};
 
 /// The limits hold between consecutive true samples `dt_s` apart; the worst breach, if any.
@@ -168,15 +169,6 @@ async fn a_protocol_2_trolley_gets_timed_plans_and_the_server_knows_its_clock(ap
         median < 0.05 && p90 < 0.12,
         "median {median} m, 90th percentile {p90} m off"
     );
-}
-
-/// The trolleys of the demo store.
-fn fleet(app: &TestApp) -> Fleet {
-    app.state
-        .live
-        .get()
-        .expect("the demo store has a map")
-        .clone()
 }
 
 /// The true position [m] and speed [m/s] at `t_ms`, between the two samples around it.
