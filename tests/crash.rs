@@ -31,6 +31,7 @@ use tillway::domain::gtin::{Item, resolve};
 use tillway::domain::product::Pricing;
 use tokio::time::{sleep, timeout};
 
+use support::http::{REQUEST_TIMEOUT, call, get_ok, send};
 use support::process::Server;
 use support::{Engine, TestDb};
 
@@ -44,8 +45,6 @@ const TASKS_PER_TROLLEY: u32 = 3;
 const MAX_SCANS_PER_TASK: u32 = 150;
 /// The kill comes after a random number of acknowledged scans in this range.
 const KILL_AFTER_ACKS: std::ops::Range<usize> = 300..1_200;
-/// One request (connect to answer).
-const REQUEST_TIMEOUT: Duration = Duration::from_secs(15);
 /// A whole phase (start, scan, verify, retry).
 const PHASE_TIMEOUT: Duration = Duration::from_secs(120);
 /// A phase in which trolleys drive across the store (to their tills and the pickup bay, or
@@ -128,41 +127,6 @@ const FAST: &[(&str, &str)] = &[
 ];
 /// Trolleys sent to the tills (4 per till).
 const SHOPPERS: u32 = 12;
-
-async fn call(
-    http: &reqwest::Client,
-    method: reqwest::Method,
-    url: String,
-    token: &str,
-    body: Option<Value>,
-) -> Result<(u16, Value), String> {
-    let mut req = http.request(method, url).bearer_auth(token);
-    if let Some(b) = body {
-        req = req.json(&b);
-    }
-    let r = req.send().await.map_err(|e| e.to_string())?;
-    let status = r.status().as_u16();
-    let body = r.json::<Value>().await.map_err(|e| e.to_string())?;
-    Ok((status, body))
-}
-
-async fn get_ok(http: &reqwest::Client, base: &str, path: &str, token: &str) -> Value {
-    let (status, body) = timeout(
-        REQUEST_TIMEOUT,
-        call(
-            http,
-            reqwest::Method::GET,
-            format!("{base}{path}"),
-            token,
-            None,
-        ),
-    )
-    .await
-    .expect("answer in time")
-    .expect("answered");
-    assert_eq!(status, 200, "GET {path}: {body}");
-    body
-}
 
 /// `(open, serving, queue)` of every till.
 async fn queues(http: &reqwest::Client, base: &str, admin: &str) -> Vec<(bool, Value, Vec<u64>)> {
@@ -718,26 +682,6 @@ async fn collect_run(engine: &str, data_dir: &Path, database_url: Option<&str>) 
     }
     eprintln!("{engine}: 3 collected trolleys went home across the SIGKILL and parked apart");
     drop(server);
-}
-
-/// One request within [`REQUEST_TIMEOUT`]: its status and JSON body, `None` without an answer.
-async fn send(
-    http: &reqwest::Client,
-    base: &str,
-    method: reqwest::Method,
-    path: String,
-    token: String,
-    body: Option<Value>,
-) -> Option<(u16, Value)> {
-    match timeout(
-        REQUEST_TIMEOUT,
-        call(http, method, format!("{base}{path}"), &token, body),
-    )
-    .await
-    {
-        Ok(Ok(answer)) => Some(answer),
-        _ => None,
-    }
 }
 
 /// Units of each line the refund run's bill sells.

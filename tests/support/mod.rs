@@ -1,7 +1,8 @@
 //! What the test binaries share: a database made per test ([`db`]), the real server in this
-//! process with typed calls ([`app`]) or as a child process ([`process`]), the demo credentials
-//! ([`creds`]), the `api.yaml` contract every answer is checked against ([`contract`]), picks
-//! from the demo catalogue ([`demo`]) and the public scenario files ([`scenarios`]).
+//! process with typed calls ([`app`]) or as a child process ([`process`]) with plain HTTP calls
+//! ([`http`]), the demo credentials ([`creds`]), the `api.yaml` contract every answer is checked
+//! against ([`contract`]), picks from the demo catalogue ([`demo`]) and the public scenario files
+//! ([`scenarios`]).
 //!
 //! Each test binary that needs it includes it with `mod support;` (`tests/api/main.rs` with
 //! `#[path = "../support/mod.rs"]`). Cargo builds no test target of its own from a subfolder
@@ -19,6 +20,7 @@ pub mod creds;
 pub mod db;
 pub mod demo;
 pub mod fleet;
+pub mod http;
 pub mod process;
 pub mod scenarios;
 
