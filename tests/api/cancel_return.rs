@@ -9,6 +9,7 @@ use serde_json::{Value, json};
 use tokio::time::{Instant, sleep};
 
 use crate::live::trolley;
+use crate::socket::dashboard;
 use crate::support::{Engine, Reply, TestApp, fill};
 
 /// Fast simulated time for server-driven trolleys: a trip across the store takes seconds.
@@ -241,15 +242,6 @@ async fn return_trolley(app: &TestApp, n: i64, token: &str) -> Reply {
         None,
     )
     .await
-}
-
-async fn dashboard(app: &TestApp) -> (crate::socket::Ws, Value) {
-    let mut ws = crate::socket::Ws::connect(app, "/api/v1/dashboard/ws", Some(&app.cashier()))
-        .await
-        .expect("the dashboard upgrade");
-    let snap = ws.next().await;
-    assert_eq!(snap["type"], "snapshot", "{snap}");
-    (ws, snap)
 }
 
 fn abandoned_of(snap: &Value, n: i64) -> Option<&Value> {

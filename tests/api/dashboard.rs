@@ -10,10 +10,9 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use serde_json::{Value, json};
 use tokio::time::Instant;
 
-use crate::socket::Ws;
+use crate::socket::dashboard;
 use crate::support::{Engine, TestApp, fill_and_check_out};
 
-const ROUTE: &str = "/api/v1/dashboard/ws";
 /// A trolley crossing the store and a busy 2-core machine: generous, never a timing assert.
 const WAIT: Duration = Duration::from_secs(60);
 /// The limit under test [ms]: short, so the test is quick; long enough to tell "at once" from
@@ -36,16 +35,6 @@ async fn issue_5_bill_long_is_raised_by_the_server_postgres() {
     if let Some(app) = TestApp::spawn_with(Engine::Postgres, SETTINGS).await {
         bill_long_is_raised_by_the_server(app).await;
     }
-}
-
-/// A cashier's dashboard socket (every message checked against api.yaml) and its snapshot.
-async fn dashboard(app: &TestApp) -> (Ws, Value) {
-    let mut ws = Ws::connect(app, ROUTE, Some(&app.cashier()))
-        .await
-        .expect("the dashboard upgrade");
-    let snap = ws.next().await;
-    assert_eq!(snap["type"], "snapshot", "{snap}");
-    (ws, snap)
 }
 
 fn bill_long_of(alerts: &Value, n: i64) -> Option<&Value> {

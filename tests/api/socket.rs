@@ -187,3 +187,13 @@ impl Ws {
         }
     }
 }
+
+/// A cashier's dashboard socket (every message checked against api.yaml) and its snapshot.
+pub(crate) async fn dashboard(app: &TestApp) -> (Ws, Value) {
+    let mut ws = Ws::connect(app, "/api/v1/dashboard/ws", Some(&app.cashier()))
+        .await
+        .expect("the dashboard upgrade");
+    let snap = ws.next().await;
+    assert_eq!(snap["type"], "snapshot", "{snap}");
+    (ws, snap)
+}

@@ -13,7 +13,7 @@ use tokio::sync::broadcast::error::RecvError;
 use tokio::time::{Instant, sleep};
 
 use crate::live::trolley;
-use crate::socket::Ws;
+use crate::socket::dashboard;
 use crate::support::fleet::fleet;
 use crate::support::{Engine, TestApp, fill, on_both};
 
@@ -484,15 +484,6 @@ async fn issue_13_pickup_long_is_raised_once_and_ends_when_collected_postgres() 
     if let Some(app) = TestApp::spawn_with(Engine::Postgres, PICKUP_SETTINGS).await {
         pickup_long_is_raised_once_and_ends_when_collected(app).await;
     }
-}
-
-async fn dashboard(app: &TestApp) -> (Ws, Value) {
-    let mut ws = Ws::connect(app, "/api/v1/dashboard/ws", Some(&app.cashier()))
-        .await
-        .expect("the dashboard upgrade");
-    let snap = ws.next().await;
-    assert_eq!(snap["type"], "snapshot", "{snap}");
-    (ws, snap)
 }
 
 fn pickup_long_of(alerts: &Value, n: i64) -> Option<&Value> {
