@@ -6,9 +6,9 @@
 use std::time::Duration;
 
 use serde_json::{Value, json};
-use tokio::time::{Instant, sleep};
+use tokio::time::Instant;
 
-use crate::live::trolley;
+use crate::live::{trolley, until_phase};
 use crate::socket::dashboard;
 use crate::support::{Engine, Reply, TestApp, fill};
 
@@ -16,21 +16,6 @@ use crate::support::{Engine, Reply, TestApp, fill};
 const FAST: &[(&str, &str)] = &[("TILLWAY_SIM_SPEED", "10"), ("TILLWAY_TICK_MS", "50")];
 /// A trolley crossing the store on a busy 2-core machine: generous, never a timing assert.
 const WAIT: Duration = Duration::from_secs(120);
-
-async fn until_phase(app: &TestApp, n: i64, phases: &[&str], wait: Duration) -> Value {
-    let deadline = Instant::now() + wait;
-    loop {
-        let t = trolley(app, n).await;
-        if phases.iter().any(|p| t["phase"] == *p) {
-            return t;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "trolley {n} never {phases:?}: {t}"
-        );
-        sleep(Duration::from_millis(50)).await;
-    }
-}
 
 async fn cancel(app: &TestApp, n: i64, token: &str) -> Reply {
     app.call(

@@ -61,6 +61,22 @@ pub(crate) async fn trolley(app: &TestApp, n: i64) -> Value {
     r.body
 }
 
+/// Polls trolley `n` (every 50 ms, for up to `wait`) until its phase is one of `phases`.
+pub(crate) async fn until_phase(app: &TestApp, n: i64, phases: &[&str], wait: Duration) -> Value {
+    let deadline = tokio::time::Instant::now() + wait;
+    loop {
+        let t = trolley(app, n).await;
+        if phases.iter().any(|p| t["phase"] == *p) {
+            return t;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "trolley {n} never {phases:?}: {t}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
 /// Polls trolley `n` until `ok` (generous deadline for a busy machine).
 async fn until(app: &TestApp, n: i64, what: &str, ok: impl Fn(&Value) -> bool) -> Value {
     let deadline = Instant::now() + Duration::from_secs(120);

@@ -12,7 +12,7 @@ use tillway::runtime::fleet::{Fleet, FleetEvent};
 use tokio::sync::broadcast::error::RecvError;
 use tokio::time::{Instant, sleep};
 
-use crate::live::trolley;
+use crate::live::{trolley, until_phase};
 use crate::socket::dashboard;
 use crate::support::fleet::fleet;
 use crate::support::{Engine, TestApp, fill, on_both};
@@ -21,19 +21,6 @@ use crate::support::{Engine, TestApp, fill, on_both};
 const FAST: &[(&str, &str)] = &[("TILLWAY_SIM_SPEED", "10"), ("TILLWAY_TICK_MS", "50")];
 /// A trolley crossing the store on a busy 2-core machine: generous, never a timing assert.
 const WAIT: Duration = Duration::from_secs(120);
-
-/// Polls trolley `n` until its phase is `phase`.
-async fn until_phase(app: &TestApp, n: i64, phase: &str, wait: Duration) -> Value {
-    let deadline = Instant::now() + wait;
-    loop {
-        let t = trolley(app, n).await;
-        if t["phase"] == phase {
-            return t;
-        }
-        assert!(Instant::now() < deadline, "trolley {n} never {phase}: {t}");
-        sleep(Duration::from_millis(50)).await;
-    }
-}
 
 async fn collect(app: &TestApp, n: i64, token: &str) -> crate::support::Reply {
     app.call(
@@ -60,7 +47,7 @@ async fn check_out(app: &TestApp, n: i64) -> Value {
 
 /// Waits until trolley `n` is at its till and pays its bill there by card.
 async fn pay_at_till(app: &TestApp, n: i64, wait: Duration) {
-    let t = until_phase(app, n, "at_till", wait).await;
+    let t = until_phase(app, n, &["at_till"], wait).await;
     let till = t["till"].as_i64().expect("a till");
     let bill = app
         .get(&format!("/api/v1/trolleys/{n}/bill"), &app.cashier())
@@ -192,7 +179,7 @@ async fn a_device_driven_trolley_is_collected_by_its_button_and_parks_in_the_bay
     fill(&app, ni).await;
     device.press(Button::Checkout);
     pay_at_till(&app, ni, Duration::from_secs(180)).await;
-    until_phase(&app, ni, "ready_for_pickup", Duration::from_secs(180)).await;
+    until_phase(&app, ni, &["ready_for_pickup"], Duration::from_secs(180)).await;
     // The server's phase goes out on the trolley's socket after it is stored; on a busy
     // machine the device hears it a moment after the REST view shows it.
     let deadline = Instant::now() + Duration::from_secs(10);
@@ -210,7 +197,7 @@ async fn a_device_driven_trolley_is_collected_by_its_button_and_parks_in_the_bay
 
     // The customer takes it: the button, as the trolley socket's `button` message.
     device.press(Button::Collected);
-    let t = until_phase(&app, ni, "parked", Duration::from_secs(240)).await;
+    let t = until_phase(&app, ni, &["parked"], Duration::from_secs(240)).await;
     assert_eq!(t["device"], true, "{t}");
     // The device heard it too, and stands on its spot.
     let deadline = Instant::now() + Duration::from_secs(20);
@@ -357,7 +344,7 @@ async fn collect_roles_repeats_and_wrong_phases(app: TestApp) {
         assert_eq!(r.body["already_collected"], true, "{}", r.text);
     }
     for n in [1, 2, 3] {
-        until_phase(&app, n, "parked", WAIT).await;
+        until_phase(&app, n, &["parked"], WAIT).await;
         let r = collect(&app, n, &app.admin()).await;
         assert_eq!(
             r.body,
@@ -405,7 +392,7 @@ async fn a_returning_trolley_survives_a_restart(app: TestApp) {
     }
     serve_until_ready(&app, &[4, 6]).await;
     assert_eq!(collect(&app, 4, &app.cashier()).await.status, 200);
-    until_phase(&app, 4, "parked", WAIT).await;
+    until_phase(&app, 4, &["parked"], WAIT).await;
     let r = collect(&app, 6, &app.cashier()).await;
     assert_eq!(r.body["phase"], "returning", "{}", r.text);
     // Where it stands once it has come to rest (it counts as parked within its spot's
@@ -431,7 +418,7 @@ async fn a_returning_trolley_survives_a_restart(app: TestApp) {
         "the parked trolley moved {moved} m over the restart: from {parked_at} to {}",
         t4["pose"]
     );
-    until_phase(&app, 6, "parked", WAIT).await;
+    until_phase(&app, 6, &["parked"], WAIT).await;
     parked_apart(&app, &fleet).await;
     // Still collected: a repeat after the restart changes nothing.
     let r = collect(&app, 6, &app.scanner(6)).await;
