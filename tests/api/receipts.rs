@@ -31,9 +31,10 @@ const STORE: &[(&str, &str)] = &[
     ("TILLWAY_STORE_TIME_ZONE", "UTC"),
 ];
 
-/// `1234` → `12.34` (EUR).
-fn eur(minor: i64) -> String {
-    format!("{}.{:02}", minor / 100, minor % 100)
+/// `1234` → `12.34`, `-1234` → `-12.34` (EUR).
+pub(crate) fn eur(minor: i64) -> String {
+    let sign = if minor < 0 { "-" } else { "" };
+    format!("{sign}{}.{:02}", minor.abs() / 100, minor.abs() % 100)
 }
 
 async fn receipt(app: &TestApp, bill: i64, token: &str, accept: Option<&str>) -> Reply {
@@ -398,7 +399,7 @@ async fn three_tills_take_300_payments_numbered_without_gap_or_repeat(app: TestA
 }
 
 /// Every stored receipt number, ascending.
-async fn receipt_numbers(app: &TestApp) -> Vec<i64> {
+pub(crate) async fn receipt_numbers(app: &TestApp) -> Vec<i64> {
     use sqlx::Connection;
     sqlx::any::install_default_drivers();
     let mut c = sqlx::AnyConnection::connect(&app.db.url).await.unwrap();

@@ -12,6 +12,7 @@ use tillway::domain::bill::BillEvent;
 use tillway::domain::money::Minor;
 use tillway::domain::product::Product;
 
+use crate::receipts::{eur, receipt_numbers};
 use crate::support::demo::unit_products;
 use crate::support::{Reply, TestApp, on_both};
 
@@ -111,18 +112,6 @@ fn lines(bill: &Value) -> Vec<(i64, i64, i64)> {
             )
         })
         .collect()
-}
-
-async fn receipt_numbers(app: &TestApp) -> Vec<i64> {
-    use sqlx::Connection;
-    sqlx::any::install_default_drivers();
-    let mut c = sqlx::AnyConnection::connect(&app.db.url).await.unwrap();
-    let rows: Vec<(i64,)> = sqlx::query_as("select number from receipt order by number")
-        .fetch_all(&mut c)
-        .await
-        .unwrap();
-    let _ = c.close().await;
-    rows.into_iter().map(|(n,)| n).collect()
 }
 
 async fn a_line_is_refunded_in_parts_and_never_beyond_what_was_sold(app: TestApp) {
@@ -473,11 +462,6 @@ const STORE: &[(&str, &str)] = &[
     ("TILLWAY_STORE_VAT_NUMBER", "DE987654321"),
     ("TILLWAY_STORE_TIME_ZONE", "UTC"),
 ];
-
-fn eur(minor: i64) -> String {
-    let sign = if minor < 0 { "-" } else { "" };
-    format!("{sign}{}.{:02}", minor.abs() / 100, minor.abs() % 100)
-}
 
 async fn text_of(app: &TestApp, path: &str, token: &str, accept: &str) -> Reply {
     let res = tokio::time::timeout(
