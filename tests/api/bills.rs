@@ -3,7 +3,7 @@
 use serde_json::{Value, json};
 
 use crate::support::demo::{bananas, unit_products};
-use crate::support::{TestApp, on_both};
+use crate::support::{TestApp, on_both, scan};
 
 on_both!(
     scans_add_lines_and_totals,
@@ -15,25 +15,6 @@ on_both!(
     concurrent_scanners_lose_nothing,
     issue_6_whole_number_floats_are_integers,
 );
-
-async fn scan(
-    app: &TestApp,
-    n: i64,
-    scan_id: &str,
-    code: &str,
-    quantity: Option<u32>,
-) -> crate::support::Reply {
-    let mut body = json!({"scan_id": scan_id, "code": code});
-    if let Some(q) = quantity {
-        body["quantity"] = json!(q);
-    }
-    app.post(
-        &format!("/api/v1/trolleys/{n}/bill/scans"),
-        &app.scanner(n),
-        body,
-    )
-    .await
-}
 
 fn sum_lines(bill: &Value) -> i64 {
     bill["lines"]

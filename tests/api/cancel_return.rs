@@ -10,7 +10,8 @@ use tokio::time::Instant;
 
 use crate::live::{trolley, until_phase};
 use crate::socket::dashboard;
-use crate::support::{Engine, Reply, TestApp, fill};
+use crate::support::demo::bananas;
+use crate::support::{Engine, Reply, TestApp, checkout, fill, scan_ok};
 
 /// Fast simulated time for server-driven trolleys: a trip across the store takes seconds.
 const FAST: &[(&str, &str)] = &[("TILLWAY_SIM_SPEED", "10"), ("TILLWAY_TICK_MS", "50")];
@@ -22,16 +23,6 @@ async fn cancel(app: &TestApp, n: i64, token: &str) -> Reply {
         "POST",
         &format!("/api/v1/trolleys/{n}/checkout/cancel"),
         Some(token),
-        None,
-    )
-    .await
-}
-
-async fn check_out(app: &TestApp, n: i64) -> Reply {
-    app.call(
-        "POST",
-        &format!("/api/v1/trolleys/{n}/checkout"),
-        Some(&app.scanner(n)),
         None,
     )
     .await
@@ -75,7 +66,7 @@ async fn checkout_cancel_roles_repeats_and_refusals(app: TestApp) {
         assert_eq!(r.status, 200, "{}", r.text);
     }
     fill(&app, 6).await;
-    assert_eq!(check_out(&app, 6).await.status, 409);
+    assert_eq!(checkout(&app, 6, &app.scanner(6)).await.status, 409);
     let r = cancel(&app, 6, &app.scanner(6)).await;
     assert_eq!(r.status, 200, "{}", r.text);
     assert_eq!(
@@ -94,7 +85,7 @@ async fn checkout_cancel_roles_repeats_and_refusals(app: TestApp) {
     assert_eq!(r.status, 200, "{}", r.text);
     for n in [1, 2, 3] {
         fill(&app, n).await;
-        let r = check_out(&app, n).await;
+        let r = checkout(&app, n, &app.scanner(n)).await;
         assert_eq!(r.status, 200, "{}", r.text);
     }
     // Another trolley's scanner or trolley may not; an unknown trolley is 404.
@@ -181,7 +172,7 @@ async fn checkout_cancel_roles_repeats_and_refusals(app: TestApp) {
     );
     // Trolley 2 checks out again from where it is and queues; its own `cancel` button (the
     // trolley socket) cancels that as the route does, and a press too late is an `error`.
-    let r = check_out(&app, 2).await;
+    let r = checkout(&app, 2, &app.scanner(2)).await;
     assert_eq!(r.status, 200, "{}", r.text);
     assert_eq!(r.body["state"], "submitted");
     until_phase(&app, 2, &["to_queue", "queued"], WAIT).await;
@@ -237,18 +228,6 @@ fn abandoned_of(snap: &Value, n: i64) -> Option<&Value> {
         .find(|a| a["trolley"] == n && a["kind"] == "abandoned")
 }
 
-async fn scan(app: &TestApp, n: i64, id: &str) {
-    let (_, code) = crate::support::demo::bananas();
-    let r = app
-        .post(
-            &format!("/api/v1/trolleys/{n}/bill/scans"),
-            &app.scanner(n),
-            json!({"scan_id": id, "code": code}),
-        )
-        .await;
-    assert_eq!(r.status, 201, "{}", r.text);
-}
-
 /// Issue 13: a trolley whose open bill has had no scan for `TILLWAY_ABANDONED_MS` raises one
 /// `abandoned` alert (a scan ends it and starts the clock again); a cashier returns it: its bill
 /// is closed as abandoned (kept, never paid, no receipt), it drives back to the bay and parks,
@@ -271,7 +250,7 @@ async fn an_abandoned_trolley_is_returned_to_the_bay(app: TestApp) {
     let n: i64 = 4;
     let (mut ws, snap) = dashboard(&app).await;
     assert_eq!(snap["alerts"], json!([]));
-    scan(&app, n, "a-1").await;
+    scan_ok(&app, n, "a-1", &bananas().1, None).await;
     let scanned = Instant::now();
     let alert = ws
         .until("an abandoned alert", WAIT, |m| m["type"] == "alert")
@@ -288,7 +267,7 @@ async fn an_abandoned_trolley_is_returned_to_the_bay(app: TestApp) {
     let (_b, later) = dashboard(&app).await;
     assert!(abandoned_of(&later, n).is_some(), "{}", later["alerts"]);
     // A scan ends it; the quiet that follows raises it again.
-    scan(&app, n, "a-2").await;
+    scan_ok(&app, n, "a-2", &bananas().1, None).await;
     let (_c, after_scan) = dashboard(&app).await;
     assert!(
         abandoned_of(&after_scan, n).is_none(),
@@ -302,7 +281,7 @@ async fn an_abandoned_trolley_is_returned_to_the_bay(app: TestApp) {
     // Staff only; a trolley mid-checkout cannot be returned.
     assert_eq!(return_trolley(&app, n, &app.scanner(n)).await.status, 403);
     fill(&app, 5).await;
-    assert_eq!(check_out(&app, 5).await.status, 200);
+    assert_eq!(checkout(&app, 5, &app.scanner(5)).await.status, 200);
     let r = return_trolley(&app, 5, &app.cashier()).await;
     assert_eq!(r.status, 409, "{}", r.text);
     assert!(
@@ -460,7 +439,7 @@ async fn a_restart_finishes_a_cut_off_cancel_and_return(app: TestApp) {
     }
     for n in [1, 2] {
         fill(&app, n).await;
-        assert_eq!(check_out(&app, n).await.status, 200);
+        assert_eq!(checkout(&app, n, &app.scanner(n)).await.status, 200);
     }
     fill(&app, 5).await;
     until_phase(&app, 2, &["queued"], WAIT).await;

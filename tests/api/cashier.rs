@@ -4,7 +4,7 @@ use serde_json::json;
 use tillway::domain::demo;
 use tillway::domain::product::{Pricing, Product};
 
-use crate::support::{Reply, TestApp, on_both};
+use crate::support::{TestApp, checkout, on_both, scan};
 
 on_both!(
     audit_and_log_follow_the_bill,
@@ -31,25 +31,6 @@ fn code(p: &Product) -> String {
     p.gtin.short_form().to_owned()
 }
 
-async fn scan(app: &TestApp, n: i64, scan_id: &str, code: &str, quantity: u32) -> Reply {
-    app.post(
-        &format!("/api/v1/trolleys/{n}/bill/scans"),
-        &app.scanner(n),
-        json!({"scan_id": scan_id, "code": code, "quantity": quantity}),
-    )
-    .await
-}
-
-async fn checkout(app: &TestApp, n: i64) -> Reply {
-    app.call(
-        "POST",
-        &format!("/api/v1/trolleys/{n}/checkout"),
-        Some(&app.scanner(n)),
-        None,
-    )
-    .await
-}
-
 async fn audit_and_log_follow_the_bill(app: TestApp) {
     let cashier = app.cashier();
     let p = plain_products();
@@ -60,13 +41,16 @@ async fn audit_and_log_follow_the_bill(app: TestApp) {
     let r = app.get("/api/v1/trolleys/3/bill/log", &cashier).await;
     assert_eq!(r.body["entries"], json!([]));
 
-    assert_eq!(scan(&app, 3, "a1", &code(&p[0]), 2).await.status, 201);
-    assert_eq!(scan(&app, 3, "a2", &code(&p[1]), 5).await.status, 201);
+    assert_eq!(scan(&app, 3, "a1", &code(&p[0]), Some(2)).await.status, 201);
+    assert_eq!(scan(&app, 3, "a2", &code(&p[1]), Some(5)).await.status, 201);
     let r = app.get("/api/v1/trolleys/3/audit", &cashier).await;
     assert_eq!(r.body["decision"], "ready", "{}", r.text);
 
     // A code the catalogue does not know, then a customer void: both ask for a sample of 3.
-    assert_eq!(scan(&app, 3, "a3", "5901234123457", 1).await.status, 404);
+    assert_eq!(
+        scan(&app, 3, "a3", "5901234123457", Some(1)).await.status,
+        404
+    );
     let r = app
         .post(
             "/api/v1/trolleys/3/bill/voids",
@@ -75,7 +59,7 @@ async fn audit_and_log_follow_the_bill(app: TestApp) {
         )
         .await;
     assert_eq!(r.status, 201, "{}", r.text);
-    assert_eq!(checkout(&app, 3).await.status, 200);
+    assert_eq!(checkout(&app, 3, &app.scanner(3)).await.status, 200);
     let r = app.get("/api/v1/trolleys/3/audit", &cashier).await;
     assert_eq!(r.body["decision"], "partial", "{}", r.text);
     assert_eq!(r.body["items"], 3);
@@ -120,7 +104,10 @@ async fn age_limited_products_ask_for_an_id_check(app: TestApp) {
                 && p.gtin.restricted_prefix().is_none()
         })
         .expect("an 18+ product in the demo catalogue");
-    assert_eq!(scan(&app, 4, "b1", &code(&adult), 1).await.status, 201);
+    assert_eq!(
+        scan(&app, 4, "b1", &code(&adult), Some(1)).await.status,
+        201
+    );
     let r = app.get("/api/v1/trolleys/4/audit", &app.cashier()).await;
     assert_eq!(r.body["decision"], "age_check", "{}", r.text);
     assert_eq!(r.body["min_age"], 18);
@@ -133,12 +120,12 @@ async fn cashier_voids_take_one_unit_with_a_reason(app: TestApp) {
     let cashier = app.cashier();
     let p = plain_products();
     let path = "/api/v1/trolleys/5/bill/cashier-voids";
-    assert_eq!(scan(&app, 5, "c1", &code(&p[2]), 3).await.status, 201);
+    assert_eq!(scan(&app, 5, "c1", &code(&p[2]), Some(3)).await.status, 201);
     // Still open: the customer voids, not the cashier.
     let body = json!({"scan_id": "cv1", "line": 1, "reason": "damaged"});
     let r = app.post(path, &cashier, body.clone()).await;
     assert_eq!(r.status, 409, "{}", r.text);
-    assert_eq!(checkout(&app, 5).await.status, 200);
+    assert_eq!(checkout(&app, 5, &app.scanner(5)).await.status, 200);
 
     let r = app.post(path, &cashier, body.clone()).await;
     assert_eq!(r.status, 201, "{}", r.text);
@@ -187,7 +174,7 @@ async fn audit_rules_come_from_the_setting(app: TestApp) {
         .into_iter()
         .find(|p| p.pricing.minor().0 > 100)
         .expect("a product above 1.00");
-    assert_eq!(scan(&app, 6, "d1", &code(&p), 2).await.status, 201);
+    assert_eq!(scan(&app, 6, "d1", &code(&p), Some(2)).await.status, 201);
     let r = app.get("/api/v1/trolleys/6/audit", &app.cashier()).await;
     assert_eq!(r.body["decision"], "partial", "{}", r.text);
     assert_eq!(r.body["items"], 2);

@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 use tillway::domain::demo;
 use tillway::domain::product::{Pricing, Product};
 
-use crate::support::{Reply, TestApp, on_both};
+use crate::support::{Reply, TestApp, on_both, scan_ok};
 
 on_both!(
     issue_13_a_cashier_scan_is_added_once_also_across_a_restart,
@@ -46,18 +46,6 @@ fn adult() -> Product {
 
 fn code(p: &Product) -> String {
     p.gtin.short_form().to_owned()
-}
-
-async fn scan(app: &TestApp, n: i64, scan_id: &str, p: &Product) -> Reply {
-    let r = app
-        .post(
-            &format!("/api/v1/trolleys/{n}/bill/scans"),
-            &app.scanner(n),
-            json!({"scan_id": scan_id, "code": code(p)}),
-        )
-        .await;
-    assert_eq!(r.status, 201, "{}", r.text);
-    r
 }
 
 async fn cashier_scan(app: &TestApp, n: i64, token: &str, body: Value) -> Reply {
@@ -148,7 +136,7 @@ async fn pay_as(app: &TestApp, n: i64, id: &str, token: &str) -> Reply {
 async fn issue_13_a_cashier_scan_is_added_once_also_across_a_restart(app: TestApp) {
     let cashier = app.cashier();
     let p = plain();
-    scan(&app, 1, "s1", &p).await;
+    scan_ok(&app, 1, "s1", &code(&p), None).await;
     let body = json!({"scan_id": "cs-1", "code": code(&p), "quantity": 2});
     // Not at the till yet: the customer scans this herself.
     let r = cashier_scan(&app, 1, &cashier, body.clone()).await;
@@ -199,7 +187,7 @@ async fn issue_13_payment_waits_for_an_ok_age_check_raised_by_a_cashier_scan(app
     let app = fast_one_till(app).await;
     let session = crate::sessions::login(&app).await;
     let (username, _) = crate::sessions::demo_login(&app);
-    scan(&app, 1, "s1", &plain()).await;
+    scan_ok(&app, 1, "s1", &code(&plain()), None).await;
     // Nothing age-limited yet: nothing to check.
     let age_ok = json!({"check": "age_check", "id_seen": true, "outcome": "ok"});
     to_the_till(&app, 1).await;
@@ -311,8 +299,8 @@ async fn issue_13_payment_waits_for_an_ok_age_check_raised_by_a_cashier_scan(app
 async fn issue_13_a_refused_age_check_needs_the_lines_voided_and_voiding_clears_it(app: TestApp) {
     let app = fast_one_till(app).await;
     let cashier = app.cashier();
-    scan(&app, 2, "s1", &plain()).await;
-    scan(&app, 2, "s2", &adult()).await;
+    scan_ok(&app, 2, "s1", &code(&plain()), None).await;
+    scan_ok(&app, 2, "s2", &code(&adult()), None).await;
     to_the_till(&app, 2).await;
     assert_eq!(pay(&app, 2, "p-2").await.status, 409);
     let refuse = json!({"check": "age_check", "id_seen": false, "outcome": "refused"});

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use serde_json::{Value, json};
 
 use crate::support::demo::unit_products;
-use crate::support::{TestApp, on_both};
+use crate::support::{TestApp, checkout, on_both, scan_ok};
 
 on_both!(
     trolleys_and_tills_are_listed,
@@ -31,25 +31,8 @@ fn code(i: usize) -> String {
 
 async fn fill(app: &TestApp, n: i64, items: usize) {
     for i in 0..items {
-        let r = app
-            .post(
-                &format!("/api/v1/trolleys/{n}/bill/scans"),
-                &app.scanner(n),
-                json!({"scan_id": format!("t{n}-{i}"), "code": code(i + n as usize)}),
-            )
-            .await;
-        assert_eq!(r.status, 201, "{}", r.text);
+        scan_ok(app, n, &format!("t{n}-{i}"), &code(i + n as usize), None).await;
     }
-}
-
-async fn checkout(app: &TestApp, n: i64) -> crate::support::Reply {
-    app.call(
-        "POST",
-        &format!("/api/v1/trolleys/{n}/checkout"),
-        Some(&app.trolley(n)),
-        None,
-    )
-    .await
 }
 
 /// Trolley `n` as `GET /api/v1/trolleys/{n}` has it (200, else the test fails).
@@ -185,14 +168,14 @@ async fn trolleys_and_tills_are_listed(app: TestApp) {
 
 async fn a_retried_checkout_answers_the_same_trip(app: TestApp) {
     fill(&app, 2, 3).await;
-    let first = checkout(&app, 2).await;
+    let first = checkout(&app, 2, &app.trolley(2)).await;
     assert_eq!(first.status, 200, "{}", first.text);
     assert_eq!(first.body["state"], "submitted");
     let trip = &first.body["trip"];
     let till_id = trip["till"].as_i64().unwrap();
     assert_eq!(trip["queue_position"], 1);
     assert!(trip["estimated_wait_ms"].is_i64());
-    let again = checkout(&app, 2).await;
+    let again = checkout(&app, 2, &app.trolley(2)).await;
     assert_eq!(again.status, 200, "{}", again.text);
     assert_eq!(again.body["trip"]["till"], till_id);
     assert_eq!(again.body["id"], first.body["id"]);
@@ -208,7 +191,7 @@ async fn a_retried_checkout_answers_the_same_trip(app: TestApp) {
     assert_eq!(queue_of(&till), vec![2]);
     assert_eq!(till["queue"][0]["lines"], 3);
     // An empty bill cannot be checked out.
-    assert_eq!(checkout(&app, 5).await.status, 409);
+    assert_eq!(checkout(&app, 5, &app.trolley(5)).await.status, 409);
 }
 
 async fn checkout_without_an_open_till_is_409_and_a_retry_queues_it(app: TestApp) {
@@ -218,7 +201,7 @@ async fn checkout_without_an_open_till_is_409_and_a_retry_queues_it(app: TestApp
         assert_eq!(r.body["till"]["open"], false);
     }
     fill(&app, 4, 2).await;
-    let r = checkout(&app, 4).await;
+    let r = checkout(&app, 4, &app.trolley(4)).await;
     assert_eq!(r.status, 409, "{}", r.text);
     assert!(
         r.body["detail"]
@@ -233,7 +216,7 @@ async fn checkout_without_an_open_till_is_409_and_a_retry_queues_it(app: TestApp
     let r = open(&app, 2).await;
     assert_eq!(r.status, 200, "{}", r.text);
     assert_eq!(r.body["till"]["open"], true);
-    let r = checkout(&app, 4).await;
+    let r = checkout(&app, 4, &app.trolley(4)).await;
     assert_eq!(r.status, 200, "{}", r.text);
     assert_eq!(r.body["trip"]["till"], 2);
 }
@@ -254,7 +237,7 @@ async fn a_payment_is_taken_once_and_survives_a_restart(app: TestApp) {
         assert_eq!(close(&app, id).await.status, 200);
     }
     fill(&app, 1, 3).await;
-    let r = checkout(&app, 1).await;
+    let r = checkout(&app, 1, &app.trolley(1)).await;
     assert_eq!(r.status, 200, "{}", r.text);
     let total = r.body["total_minor"].as_i64().unwrap();
     // Not at the till yet: no payment.
@@ -354,7 +337,7 @@ async fn closing_a_till_moves_its_queue(app: TestApp) {
     }
     for n in [6, 7, 8] {
         fill(&app, n, 2).await;
-        let r = checkout(&app, n).await;
+        let r = checkout(&app, n, &app.trolley(n)).await;
         assert_eq!(r.status, 200, "{}", r.text);
         assert_eq!(r.body["trip"]["till"], 1);
     }
@@ -442,7 +425,7 @@ async fn a_restart_keeps_the_queues_in_order(app: TestApp) {
     let order = [9, 4, 12, 7];
     for n in order {
         fill(&app, n, 2).await;
-        assert_eq!(checkout(&app, n).await.status, 200);
+        assert_eq!(checkout(&app, n, &app.trolley(n)).await.status, 200);
     }
     let before = till(&app, 1).await;
     assert_eq!(queue_of(&before), order.to_vec());
@@ -472,7 +455,7 @@ async fn a_restart_keeps_the_queues_in_order(app: TestApp) {
         assert!(d < 3.0, "trolley {n} restarted {d:.2} m from where it was");
     }
     // Checkout again after the restart: the same trip.
-    let r = checkout(&app, 4).await;
+    let r = checkout(&app, 4, &app.trolley(4)).await;
     assert_eq!(r.status, 200, "{}", r.text);
     assert_eq!(r.body["trip"]["till"], 1);
     assert_eq!(r.body["trip"]["queue_position"], 2);
@@ -483,7 +466,7 @@ async fn a_submitted_bill_without_a_trip_is_queued_at_restart(app: TestApp) {
         assert_eq!(close(&app, id).await.status, 200);
     }
     fill(&app, 5, 2).await;
-    assert_eq!(checkout(&app, 5).await.status, 409);
+    assert_eq!(checkout(&app, 5, &app.trolley(5)).await.status, 409);
     assert_eq!(open(&app, 3).await.status, 200);
     assert!(trolley(&app, 5).await["phase"].is_null());
     let db = app.stop().await;

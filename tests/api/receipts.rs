@@ -11,7 +11,7 @@ use tillway::domain::bill::BillEvent;
 use tillway::domain::money::Minor;
 
 use crate::support::demo::unit_products;
-use crate::support::{Reply, TestApp, on_both};
+use crate::support::{Reply, TestApp, on_both, scan_ok};
 
 on_both!(
     a_paid_bill_has_its_receipt_in_both_formats,
@@ -50,17 +50,6 @@ async fn receipt(app: &TestApp, bill: i64, token: &str, accept: Option<&str>) ->
     app.finish("GET", &path, res).await
 }
 
-async fn scan(app: &TestApp, n: i64, id: &str, code: &str, quantity: u32) {
-    let r = app
-        .post(
-            &format!("/api/v1/trolleys/{n}/bill/scans"),
-            &app.scanner(n),
-            json!({"scan_id": id, "code": code, "quantity": quantity}),
-        )
-        .await;
-    assert_eq!(r.status, 201, "{}", r.text);
-}
-
 async fn a_paid_bill_has_its_receipt_in_both_formats(app: TestApp) {
     let db = app.stop().await;
     let app = TestApp::start_on(db, STORE).await;
@@ -91,9 +80,9 @@ async fn a_paid_bill_has_its_receipt_in_both_formats(app: TestApp) {
         .find(|p| p.gtin != first.gtin && p.gtin != second.gtin && p.name != first.name)
         .unwrap()
         .clone();
-    scan(&app, 3, "r-1", first.gtin.as_str(), 2).await;
-    scan(&app, 3, "r-2", second.gtin.as_str(), 1).await;
-    scan(&app, 3, "r-3", voided.gtin.as_str(), 1).await;
+    scan_ok(&app, 3, "r-1", first.gtin.as_str(), Some(2)).await;
+    scan_ok(&app, 3, "r-2", second.gtin.as_str(), Some(1)).await;
+    scan_ok(&app, 3, "r-3", voided.gtin.as_str(), Some(1)).await;
     let r = app
         .post(
             "/api/v1/trolleys/3/bill/voids",

@@ -15,7 +15,7 @@ use tokio::time::{Instant, sleep};
 use crate::live::{trolley, until_phase};
 use crate::socket::dashboard;
 use crate::support::fleet::fleet;
-use crate::support::{Engine, TestApp, fill, on_both};
+use crate::support::{Engine, TestApp, checkout_ok, fill, on_both};
 
 /// Fast simulated time for server-driven trolleys: a trip across the store takes seconds.
 const FAST: &[(&str, &str)] = &[("TILLWAY_SIM_SPEED", "10"), ("TILLWAY_TICK_MS", "50")];
@@ -30,19 +30,6 @@ async fn collect(app: &TestApp, n: i64, token: &str) -> crate::support::Reply {
         None,
     )
     .await
-}
-
-async fn check_out(app: &TestApp, n: i64) -> Value {
-    let r = app
-        .call(
-            "POST",
-            &format!("/api/v1/trolleys/{n}/checkout"),
-            Some(&app.scanner(n)),
-            None,
-        )
-        .await;
-    assert_eq!(r.status, 200, "{}", r.text);
-    r.body
 }
 
 /// Waits until trolley `n` is at its till and pays its bill there by card.
@@ -261,7 +248,7 @@ async fn a_device_driven_trolley_is_collected_by_its_button_and_parks_in_the_bay
         )
         .await;
     assert_eq!(r.status, 201, "{}", r.text);
-    let trip = check_out(&app, ni).await;
+    let trip = checkout_ok(&app, ni, &app.scanner(ni)).await.body;
     assert!(trip["trip"]["till"].as_i64().is_some(), "{trip}");
     let t = trolley(&app, ni).await;
     assert!(
@@ -305,7 +292,7 @@ async fn collect_roles_repeats_and_wrong_phases(app: TestApp) {
     // Three trips at once; each is refused while still on its way.
     for n in [1, 2, 3] {
         fill(&app, n).await;
-        check_out(&app, n).await;
+        checkout_ok(&app, n, &app.scanner(n)).await;
         let r = collect(&app, n, &app.scanner(n)).await;
         assert_eq!(r.status, 409, "{}", r.text);
         let detail = r.body["detail"].as_str().unwrap();
@@ -362,7 +349,7 @@ async fn collect_roles_repeats_and_wrong_phases(app: TestApp) {
         )
         .await;
     assert_eq!(r.status, 201, "{}", r.text);
-    check_out(&app, 2).await;
+    checkout_ok(&app, 2, &app.scanner(2)).await;
     let r = collect(&app, 2, &app.cashier()).await;
     assert_eq!(r.status, 409, "{}", r.text);
 }
@@ -388,7 +375,7 @@ async fn a_returning_trolley_survives_a_restart(app: TestApp) {
     // Two trolleys: one parks before the restart, one is on its way when the server stops.
     for n in [4, 6] {
         fill(&app, n).await;
-        check_out(&app, n).await;
+        checkout_ok(&app, n, &app.scanner(n)).await;
     }
     serve_until_ready(&app, &[4, 6]).await;
     assert_eq!(collect(&app, 4, &app.cashier()).await.status, 200);
@@ -486,7 +473,7 @@ async fn pickup_long_is_raised_once_and_ends_when_collected(app: TestApp) {
     let (mut ws, snap) = dashboard(&app).await;
     assert_eq!(snap["alerts"], json!([]));
     fill(&app, n).await;
-    check_out(&app, n).await;
+    checkout_ok(&app, n, &app.scanner(n)).await;
     pay_at_till(&app, n, WAIT).await;
     ws.until("trolley 3 at the pickup bay", WAIT, |m| {
         assert!(

@@ -273,17 +273,62 @@ impl Drop for TestApp {
     }
 }
 
+/// Scans `code` onto trolley `n`'s bill with its scanner, `quantity` of it if given (the body
+/// leaves `quantity` out otherwise); the answer, whatever it is.
+pub async fn scan(
+    app: &TestApp,
+    n: i64,
+    scan_id: &str,
+    code: &str,
+    quantity: Option<u32>,
+) -> Reply {
+    let mut body = serde_json::json!({"scan_id": scan_id, "code": code});
+    if let Some(q) = quantity {
+        body["quantity"] = serde_json::json!(q);
+    }
+    app.post(
+        &format!("/api/v1/trolleys/{n}/bill/scans"),
+        &app.scanner(n),
+        body,
+    )
+    .await
+}
+
+/// [`scan`], which must be taken (201).
+pub async fn scan_ok(
+    app: &TestApp,
+    n: i64,
+    scan_id: &str,
+    code: &str,
+    quantity: Option<u32>,
+) -> Reply {
+    let r = scan(app, n, scan_id, code, quantity).await;
+    assert_eq!(r.status, 201, "{}", r.text);
+    r
+}
+
+/// `POST /api/v1/trolleys/{n}/checkout` with `token` and no body; the answer, whatever it is.
+pub async fn checkout(app: &TestApp, n: i64, token: &str) -> Reply {
+    app.call(
+        "POST",
+        &format!("/api/v1/trolleys/{n}/checkout"),
+        Some(token),
+        None,
+    )
+    .await
+}
+
+/// [`checkout`], which must be taken (200).
+pub async fn checkout_ok(app: &TestApp, n: i64, token: &str) -> Reply {
+    let r = checkout(app, n, token).await;
+    assert_eq!(r.status, 200, "{}", r.text);
+    r
+}
+
 /// Scans one product onto trolley `n`'s bill (checkout needs something to pay for).
 pub async fn fill(app: &TestApp, n: i64) {
     let (_, code) = bananas();
-    let r = app
-        .post(
-            &format!("/api/v1/trolleys/{n}/bill/scans"),
-            &app.scanner(n),
-            serde_json::json!({"scan_id": format!("fill-{n}"), "code": code}),
-        )
-        .await;
-    assert_eq!(r.status, 201, "{}", r.text);
+    scan_ok(app, n, &format!("fill-{n}"), &code, None).await;
 }
 
 /// Fills and checks out trolley `n` over REST (a cashier may do both); the checkout's answer.

@@ -24,7 +24,7 @@ pub mod http;
 pub mod process;
 pub mod scenarios;
 
-pub use app::{Reply, TestApp, fill, fill_and_check_out};
+pub use app::{Reply, TestApp, checkout, checkout_ok, fill, fill_and_check_out, scan, scan_ok};
 pub use contract::contract;
 pub use db::{Engine, TestDb};
 
