@@ -2,6 +2,8 @@
 //! trip, 30 trolleys at once (checked at every tick), closing a till, a stale device and a
 //! restore from persisted records.
 
+mod support;
+
 use std::collections::BTreeMap;
 use std::time::Duration;
 
@@ -84,23 +86,14 @@ impl Running {
     }
 }
 
-/// Aisle points of the demo store at least 2 m apart (start places for trolleys).
+/// Aisle points of the demo store at least 2 m apart (start places for trolleys):
+/// [`support::fleet::aisle_starts`] in the fleet's own [`Real`]s (which those `f64`s were made
+/// from, so back they come unchanged).
 fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[Real; 2]> {
-    let map = fleet.map();
-    let mut out: Vec<[Real; 2]> = Vec::new();
-    for p in &map.aisles {
-        if out
-            .iter()
-            .all(|q| ((q[0] - p.x).powi(2) + (q[1] - p.y).powi(2)).sqrt() >= 2.0)
-        {
-            out.push([p.x, p.y]);
-        }
-        if out.len() == n {
-            break;
-        }
-    }
-    assert_eq!(out.len(), n, "not enough aisle points");
-    out
+    support::fleet::aisle_starts(fleet, n)
+        .into_iter()
+        .map(|[x, y]| [x as Real, y as Real])
+        .collect()
 }
 
 fn tick(fleet: &Fleet) -> Duration {

@@ -19,7 +19,7 @@ use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
 
 use crate::socket::{End, WAIT, Ws, check_server_message, documented};
 use crate::support::contract::pointer_escape;
-use crate::support::fleet::{aisle_points, fleet, fleet_dump, more_trolleys};
+use crate::support::fleet::{aisle_starts, fleet, fleet_dump, more_trolleys};
 use crate::support::{TestApp, contract, fill, fill_and_check_out, on_both};
 
 #[test]
@@ -509,13 +509,6 @@ async fn a_trolley_follows_its_waypoints_from_an_aisle_to_the_till(app: TestApp)
     let till = map.till(view.phase.till.unwrap()).unwrap();
     let d = ((view.pose.x - till.stop.x).powi(2) + (view.pose.y - till.stop.y).powi(2)).sqrt();
     assert!(d <= 0.5, "{d} m from the till stop");
-}
-
-/// Aisle points at least 2 m apart, farthest from the tills first: `n` of them.
-pub(crate) fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
-    let out = aisle_points(fleet, n);
-    assert_eq!(out.len(), n, "not enough aisle points");
-    out
 }
 
 /// Trolley footprint of the demo store [m].

@@ -71,6 +71,13 @@ pub fn aisle_points(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
     out
 }
 
+/// Aisle points at least 2 m apart, farthest from the tills first: `n` of them.
+pub fn aisle_starts(fleet: &Fleet, n: usize) -> Vec<[f64; 2]> {
+    let out = aisle_points(fleet, n);
+    assert_eq!(out.len(), n, "not enough aisle points");
+    out
+}
+
 /// The whole fleet, one line per trolley and till (to tell a jam from a slow machine when a
 /// stress run fails: it goes into the failure message, which CI shows first).
 pub async fn fleet_dump(fleet: &Fleet) -> String {
