@@ -1,9 +1,8 @@
 //! The cashier dashboard's routes: a trolley's audit, its bill's log, cashier voids.
 
 use serde_json::json;
-use tillway::domain::demo;
-use tillway::domain::product::{Pricing, Product};
 
+use crate::support::demo::{adult, code, plain_products};
 use crate::support::{TestApp, checkout, on_both, scan};
 
 on_both!(
@@ -13,23 +12,6 @@ on_both!(
     audit_rules_come_from_the_setting,
     people_reported_by_sensors_are_listed,
 );
-
-/// Cheap per-unit products without an age limit (below the 50.00 high-value default).
-fn plain_products() -> Vec<Product> {
-    demo::catalogue()
-        .into_iter()
-        .filter(|p| {
-            matches!(p.pricing, Pricing::Unit(m) if m.0 < 1_000)
-                && p.active
-                && p.min_age.is_none()
-                && p.gtin.restricted_prefix().is_none()
-        })
-        .collect()
-}
-
-fn code(p: &Product) -> String {
-    p.gtin.short_form().to_owned()
-}
 
 async fn audit_and_log_follow_the_bill(app: TestApp) {
     let cashier = app.cashier();
@@ -95,15 +77,7 @@ async fn audit_and_log_follow_the_bill(app: TestApp) {
 }
 
 async fn age_limited_products_ask_for_an_id_check(app: TestApp) {
-    let adult = demo::catalogue()
-        .into_iter()
-        .find(|p| {
-            p.min_age == Some(18)
-                && p.active
-                && matches!(p.pricing, Pricing::Unit(m) if m.0 < 5_000)
-                && p.gtin.restricted_prefix().is_none()
-        })
-        .expect("an 18+ product in the demo catalogue");
+    let adult = adult();
     assert_eq!(
         scan(&app, 4, "b1", &code(&adult), Some(1)).await.status,
         201

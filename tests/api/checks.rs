@@ -5,9 +5,8 @@
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
-use tillway::domain::demo;
-use tillway::domain::product::{Pricing, Product};
 
+use crate::support::demo::{adult, code, plain};
 use crate::support::{Reply, TestApp, on_both, scan_ok};
 
 on_both!(
@@ -19,34 +18,6 @@ on_both!(
 
 /// Fast simulated time, so a trolley reaches its till within seconds.
 const FAST: &[(&str, &str)] = &[("TILLWAY_SIM_SPEED", "10"), ("TILLWAY_TICK_MS", "50")];
-
-fn plain() -> Product {
-    demo::catalogue()
-        .into_iter()
-        .find(|p| {
-            matches!(p.pricing, Pricing::Unit(m) if m.0 < 1_000)
-                && p.active
-                && p.min_age.is_none()
-                && p.gtin.restricted_prefix().is_none()
-        })
-        .expect("a cheap plain product in the demo catalogue")
-}
-
-fn adult() -> Product {
-    demo::catalogue()
-        .into_iter()
-        .find(|p| {
-            p.min_age == Some(18)
-                && p.active
-                && matches!(p.pricing, Pricing::Unit(m) if m.0 < 5_000)
-                && p.gtin.restricted_prefix().is_none()
-        })
-        .expect("an 18+ product in the demo catalogue")
-}
-
-fn code(p: &Product) -> String {
-    p.gtin.short_form().to_owned()
-}
 
 async fn cashier_scan(app: &TestApp, n: i64, token: &str, body: Value) -> Reply {
     app.post(
