@@ -15,11 +15,10 @@
 //! to 1 s (nalgebra's generic maths unoptimised; rustc shares the dependencies' unoptimised
 //! generic code at `opt-level` 0 and 1), thirty of them fall seconds behind the clock on two
 //! workers, the devices run on past their last waypoints, and what breaks is the build, not the
-//! planner. Both tests are still ignored, and not in CI: in the release build they pass some
-//! runs and not others (a shopper overtaking a device-driven trolley near till 1 walks into it;
-//! see docs/testing.md).
+//! planner. So both tests are ignored in a debug build (`cargo test`, which lists them as
+//! ignored) and run in the release build, as CI runs them after the suite:
 //!
-//! `cargo test --release --test physical -- --ignored --nocapture`
+//! `cargo test --release --test physical -- --nocapture`
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
@@ -129,7 +128,10 @@ fn encounter(p: [f64; 2], u: [f64; 2], c: [f64; 2], v: [f64; 2]) -> String {
 
 /// Issue 11's acceptance test, with the demo map's footprint (radius 0.25 m).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "issue 11: passes some release runs, not all; run explicitly (see the module's docs)"]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "real time: runs in the release build, `cargo test --release --test physical`"
+)]
 async fn thirty_physical_trolleys_among_shoppers_keep_their_margins_and_all_get_paid() {
     thirty_devices(None).await;
 }
@@ -137,7 +139,10 @@ async fn thirty_physical_trolleys_among_shoppers_keep_their_margins_and_all_get_
 /// The same with a real trolley's footprint: radius 0.40 m (the demo store's aisles and lanes
 /// leave room for it).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-#[ignore = "issue 11: as the test above; run explicitly"]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "real time: runs in the release build, `cargo test --release --test physical`"
+)]
 async fn thirty_physical_trolleys_of_a_real_size_keep_their_margins_and_all_get_paid() {
     thirty_devices(Some("0.40")).await;
 }
@@ -411,7 +416,7 @@ async fn thirty_devices(radius_m: Option<&str>) {
     watcher.await.expect("the watcher ran");
     let w = watch.lock().unwrap().clone();
     eprintln!(
-        "30 physical trolleys (radius {radius} m) paid and at the pickup bay after {:.0} s ({} samples); closest on \
+        "30 physical trolleys (radius {radius:.2} m) paid and at the pickup bay after {:.0} s ({} samples); closest on \
          true positions: shelves {:.3} m {:?}, trolleys {:.3} m {:?}, people {:.3} m {:?}",
         started.elapsed().as_secs_f64(),
         w.samples,
