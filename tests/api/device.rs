@@ -299,7 +299,13 @@ impl Run {
         );
         let end = truth.last().expect("a trajectory");
         let off = dist(end, stop);
-        assert!(off < 0.5, "stands {off} m from the till stop: {end:?}");
+        // Said on failure: whether plans ran out (`plan_gaps`) or were taken as stale, and the
+        // last plans heard, for the brake tail that once carried a trolley 0.5 m past its stop.
+        let last: Vec<_> = self.waypoints.values().rev().take(3).collect();
+        assert!(
+            off < 0.5,
+            "stands {off} m from the till stop: {end:?}\n{counters:?}\nlast waypoints {last:?}"
+        );
         // All the way, within its limits: no speed over 1.2 m/s, no change of velocity over
         // 1.5 m/s² in any 10 ms step.
         assert!(truth.len() > 1_000, "only {} samples", truth.len());
