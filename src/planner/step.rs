@@ -1516,6 +1516,18 @@ mod tests {
         assert!(planner.squeezes() > squeezes, "the squeeze was never met");
     }
 
+    /// The demo store's floor for trolleys of radius `r_m`, and the default trolley profile
+    /// with that footprint: the world the 30-device test with a real trolley's size runs in.
+    fn real_size_demo(cfg: &PlannerConfig, r_m: Real) -> (StaticWorld, MotionProfile) {
+        let map = demo_store().validate().unwrap();
+        let world = StaticWorld::new(map.min, map.max, map.obstacles, r_m, cfg);
+        let profile = MotionProfile::of_trolleys(&TrolleyProfile {
+            radius_m: r_m,
+            ..TrolleyProfile::default()
+        });
+        (world, profile)
+    }
+
     /// Found by the 30-device test with a real trolley's footprint, replayed here as it was
     /// logged: a shopper's trolley driving up an aisle past a trolley standing 0.19 m ahead
     /// of its footprint, two trolleys coming up behind it at 1 m/s. No step was safe from
@@ -1524,14 +1536,8 @@ mod tests {
     /// and `evade` drove 2.7 cm into its margin as if it were not there, step after step.
     #[test]
     fn the_room_of_a_step_counts_every_obstacle_in_both_parts() {
-        let cfg = PlannerConfig::default();
-        let map = demo_store().validate().unwrap();
-        let r = 0.4;
-        let world = StaticWorld::new(map.min, map.max, map.obstacles, r, &cfg);
-        let profile = MotionProfile::of_trolleys(&TrolleyProfile {
-            radius_m: r,
-            ..TrolleyProfile::default()
-        });
+        let (cfg, r) = (PlannerConfig::default(), 0.4);
+        let (world, profile) = real_size_demo(&cfg, r);
         let here = Point2::new(6.617, 8.100);
         let mut planner = Planner::new(cfg, FieldKind::Improved, here, profile);
         planner
@@ -1595,14 +1601,8 @@ mod tests {
     /// behind brakes for the one ahead, as its own planner has it do.
     #[test]
     fn a_fleet_trolley_coming_up_behind_is_predicted_to_brake() {
-        let cfg = PlannerConfig::default();
-        let map = demo_store().validate().unwrap();
-        let r = 0.4;
-        let world = StaticWorld::new(map.min, map.max, map.obstacles, r, &cfg);
-        let profile = MotionProfile::of_trolleys(&TrolleyProfile {
-            radius_m: r,
-            ..TrolleyProfile::default()
-        });
+        let (cfg, r) = (PlannerConfig::default(), 0.4);
+        let (world, profile) = real_size_demo(&cfg, r);
         let planner = |from: Point2<Real>, v: Vector2<Real>, goal: Point2<Real>| {
             let mut p = Planner::new(cfg.clone(), FieldKind::Improved, from, profile);
             p.set_goal(&world, goal, 0.5).unwrap();

@@ -411,7 +411,7 @@ pub async fn walk(
     while !walk.done() {
         tick.tick().await;
         standing.clear();
-        let (here, bearing) = (walk.here(), walk.bearing());
+        let here = walk.here();
         for e in fleet.board() {
             if (e.pos - here).norm() > range {
                 overtaking.forget(e.trolley);
@@ -421,9 +421,7 @@ pub async fn walk(
             let trail = e.trail.filter(|t| (t - e.pos).norm() > 1e-3);
             let seen = [e.pos, trail.unwrap_or(e.pos)];
             let seen = &seen[..1 + usize::from(trail.is_some())];
-            let keep = body.keep_m();
-            let (n, v) = (e.trolley, e.vel);
-            overtaking.walk_round(&mut standing, n, here, bearing, speed_mps, seen, v, keep);
+            overtaking.walk_round(&mut standing, &walk, e.trolley, seen, e.vel);
         }
         let s = walk.step(floor, &standing, dt);
         fleet.report_people(

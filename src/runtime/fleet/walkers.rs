@@ -83,11 +83,11 @@ pub struct Overtaking {
 }
 
 impl Overtaking {
-    /// Adds to `standing` the places the walker at `here` walks round trolley `trolley` at, as
+    /// Adds to `standing` the places `walk`'s walker walks round trolley `trolley` at, as
     /// round a standing one; the trolley is seen at `seen` (where the board has it, and where
     /// it last reported itself: it is somewhere between) moving at `velocity`. The walker means
-    /// to go along `bearing` (a unit vector, its [`Walk::bearing`]: the way its route goes, not
-    /// the way a detour takes it) at `speed_mps`. Adds nothing for a trolley it walks on past.
+    /// to go along its [`Walk::bearing`] (the way its route goes, not the way a detour takes
+    /// it) at its speed. Adds nothing for a trolley it walks on past.
     ///
     /// - A trolley that stands or creeps (slower than [`CREEPING_MPS`]) is walked round where
     ///   it is seen.
@@ -95,31 +95,28 @@ impl Overtaking {
     ///   the next [`OVERTAKE_AHEAD_S`]. The overtake begins when the trolley is ahead on the
     ///   walker's way, going that way (within 30° of its bearing) slower than the walker by at
     ///   least [`OVERTAKE_MPS`]. It lasts while the trolley stays that much slower and the
-    ///   walker is not yet `keep_m` (its [`Body::keep_m`]) ahead of it, along the trolley's own
-    ///   way, at any place it is seen. People go round what they overtake, never into its back;
-    ///   once level they go on round rather than cutting back across its side, and they cross
-    ///   its way only ahead of where it is going. A walker that dropped the trolley on drawing
-    ///   level, or went round only where it stood that tick, turned into the side of one doing
+    ///   walker is not yet [`Body::keep_m`] ahead of it, along the trolley's own way, at any
+    ///   place it is seen. People go round what they overtake, never into its back; once level
+    ///   they go on round rather than cutting back across its side, and they cross its way
+    ///   only ahead of where it is going. A walker that dropped the trolley on drawing level,
+    ///   or went round only where it stood that tick, turned into the side of one doing
     ///   0.4 m/s at a lane mouth, 0.24 m deep.
     /// - One coming at the walker or across its way at speed is its planner's to give way to.
-    #[allow(clippy::too_many_arguments)]
     pub fn walk_round(
         &mut self,
         standing: &mut Vec<Point2<Real>>,
+        walk: &Walk,
         trolley: u32,
-        here: Point2<Real>,
-        bearing: Vector2<Real>,
-        speed_mps: Real,
         seen: &[Point2<Real>],
         velocity: Vector2<Real>,
-        keep_m: Real,
     ) {
+        let (here, bearing, keep_m) = (walk.here, walk.bearing(), walk.body.keep_m());
         let speed = velocity.norm();
         if speed < CREEPING_MPS.max(STANDING_MPS) {
             standing.extend_from_slice(seen);
             return;
         }
-        let slower = speed < speed_mps - OVERTAKE_MPS;
+        let slower = speed < walk.speed_mps - OVERTAKE_MPS;
         let along = velocity.dot(&bearing);
         let was = self.trolleys.contains(&trolley);
         let overtaken = slower
@@ -989,8 +986,11 @@ mod tests {
         let (here, north, keep) = (p(10.0, 10.0), Vector2::new(0.0, 1.0), BODY.keep_m());
         let v = |vx: Real, vy: Real| Vector2::new(vx, vy);
         let places = |o: &mut Overtaking, bearing: Vector2<Real>, seen: &[Point2<Real>], vel| {
+            // A walker at `here` at 1 m/s, its route going along `bearing` (none when zero).
+            let route = (bearing != Vector2::zeros()).then(|| here + bearing * 5.0);
+            let walk = Walk::new(here, route.into_iter().collect(), 1.0, BODY);
             let mut standing = Vec::new();
-            o.walk_round(&mut standing, 7, here, bearing, 1.0, seen, vel, keep);
+            o.walk_round(&mut standing, &walk, 7, seen, vel);
             standing
         };
         let round = |at: Point2<Real>, vel: Vector2<Real>| {
@@ -1064,10 +1064,8 @@ mod tests {
         let (mut overtaking, mut gap) = (Overtaking::default(), Real::INFINITY);
         for _ in 0..400 {
             let seen = [trolley + v * 0.2, trolley - v * 0.15];
-            let keep = BODY.keep_m();
             let mut standing = Vec::new();
-            let (here, bearing) = (walk.here(), walk.bearing());
-            overtaking.walk_round(&mut standing, 1, here, bearing, 1.0, &seen, v, keep);
+            overtaking.walk_round(&mut standing, &walk, 1, &seen, v);
             let s = walk.step(&f, &standing, 0.1);
             trolley += v * 0.1;
             gap = gap.min(BODY.gap_m(s.at, trolley));
