@@ -896,8 +896,12 @@ async fn issue_11_a_walker_crossing_a_moving_trolleys_way_never_stops() {
         crossed_in_front,
         "the walker crossed the moving trolley's way ahead of it"
     );
-    // 8 m at 1.5 m/s, half a second of it lost getting up to speed: 5.8 s.
-    assert!(ticks <= 61, "{ticks} ticks");
+    // 8 m at 1.5 m/s, half a second of it lost getting up to speed: 5.8 s; and up to half a
+    // second more for going round the trolley once it slows to a creep for the walker
+    // (`walkers::CREEPING_MPS`). Measured: 6.2 s, keeping 0.349 m from it; walking straight
+    // on in front of it, as before creeping meant under 0.5 m/s, 6.0 s and 0.285 m. A wait
+    // for the trolley takes seconds.
+    assert!(ticks <= 66, "{ticks} ticks");
     eprintln!(
         "crossed in {:.1} s, {moving_ticks} ticks beside a moving trolley at walking speed; \
          closest footprint gap {closest:.3} m",

@@ -12,9 +12,10 @@
 //! between (a row of parked ones) are gone round as one group. With no room on either side (a
 //! trolley filling an aisle) the walker waits; it never walks into a standing trolley, and one
 //! that comes to a stand closer than the comfort distance is walked away from, never towards.
-//! A trolley the walker overtakes is walked round too, where it is and where it will be over
-//! the next second ([`Overtaking::walk_round`]): people go round what they overtake, never into its back
-//! or across its way just ahead of it.
+//! A trolley creeping slower than half a walker's pace ([`CREEPING_MPS`]), and one the walker
+//! overtakes, are walked round too, where they are and where they will be over the next second
+//! ([`Overtaking::walk_round`]): people go round what barely moves in their way and what they
+//! overtake, never into its back or its side, nor across its way just ahead of it.
 //!
 //! Rejected: stopping whenever a trolley is near (the old rule: a shopper stood in front of a
 //! trolley that was giving way to them, each waiting for the other, and gave up after 20 s);
@@ -56,10 +57,14 @@ const LEGS_PER_STEP: usize = 8;
 /// jumped 0.10–0.15 m at a trolley passing 0.37 m away, which no trolley sees coming.
 pub const START_MPS2: Real = 1.5;
 
-/// A trolley slower than this is walked round as a standing one, where it is now [m/s]: one
-/// creeping out of a squeeze or settling at a refuge has no room left to give way, and a
-/// person goes round a trolley that barely moves rather than into it.
-pub const CREEPING_MPS: Real = 0.3;
+/// A trolley slower than this creeps, whichever way it goes: it is walked round where it is and
+/// where it will be over the next [`OVERTAKE_AHEAD_S`] [m/s]. One creeping out of a squeeze,
+/// settling at a refuge or edging round a lane's corner has no room left to give way, and a
+/// person goes round a trolley that moves at less than half their pace rather than into it.
+/// With this at 0.3 m/s, a shopper at 1 m/s took a trolley crossing its way at 0.33 m/s beside
+/// a lane wall's end for one that would give way (CI's 30-trolley run, radius 0.40 m); boxed in
+/// by the wall it could not, and they met 0.02 m deep.
+pub const CREEPING_MPS: Real = 0.5;
 /// A trolley going the walker's way slower than the walker by at least this is one the walker
 /// overtakes, and walks round [m/s] (for as long as it stays that much slower).
 pub const OVERTAKE_MPS: Real = 0.1;
@@ -89,18 +94,21 @@ impl Overtaking {
     /// to go along its [`Walk::bearing`] (the way its route goes, not the way a detour takes
     /// it) at its speed. Adds nothing for a trolley it walks on past.
     ///
-    /// - A trolley that stands or creeps (slower than [`CREEPING_MPS`]) is walked round where
-    ///   it is seen.
-    /// - One the walker overtakes is walked round where it is seen and where it will be over
-    ///   the next [`OVERTAKE_AHEAD_S`]. The overtake begins when the trolley is ahead on the
-    ///   walker's way, going that way (within 30° of its bearing) slower than the walker by at
-    ///   least [`OVERTAKE_MPS`]. It lasts while the trolley stays that much slower and the
-    ///   walker is not yet [`Body::keep_m`] ahead of it, along the trolley's own way, at any
-    ///   place it is seen. People go round what they overtake, never into its back; once level
-    ///   they go on round rather than cutting back across its side, and they cross its way
-    ///   only ahead of where it is going. A walker that dropped the trolley on drawing level,
-    ///   or went round only where it stood that tick, turned into the side of one doing
-    ///   0.4 m/s at a lane mouth, 0.24 m deep.
+    /// - A trolley that stands (slower than [`STANDING_MPS`]) is walked round where it is seen.
+    /// - One that creeps (slower than [`CREEPING_MPS`]), whichever way it goes, and one the
+    ///   walker overtakes are walked round where they are seen and where they will be over the
+    ///   next [`OVERTAKE_AHEAD_S`]. A creeping trolley has little way left to give; gone round
+    ///   only where it stood each tick, one creeping across the walker's way at 0.32 m/s was
+    ///   cut in front of, 0.16 m from it, as a trolley overtaken was (below).
+    /// - The overtake begins when the trolley is ahead on the walker's way, going that way
+    ///   (within 30° of its bearing) slower than the walker by at least [`OVERTAKE_MPS`]. It
+    ///   lasts while the trolley stays that much slower and the walker is not yet
+    ///   [`Body::keep_m`] ahead of it, along the trolley's own way, at any place it is seen.
+    ///   People go round what they overtake, never into its back; once level they go on round
+    ///   rather than cutting back across its side, and they cross its way only ahead of where
+    ///   it is going. A walker that dropped the trolley on drawing level, or went round only
+    ///   where it stood that tick, turned into the side of one doing 0.4 m/s at a lane mouth,
+    ///   0.24 m deep.
     /// - One coming at the walker or across its way at speed is its planner's to give way to.
     pub fn walk_round(
         &mut self,
@@ -112,7 +120,8 @@ impl Overtaking {
     ) {
         let (here, bearing, keep_m) = (walk.here, walk.bearing(), walk.body.keep_m());
         let speed = velocity.norm();
-        if speed < CREEPING_MPS.max(STANDING_MPS) {
+        if speed < STANDING_MPS {
+            self.forget(trolley);
             standing.extend_from_slice(seen);
             return;
         }
@@ -133,7 +142,7 @@ impl Overtaking {
                 self.forget(trolley);
             }
         }
-        if overtaken {
+        if overtaken || speed < CREEPING_MPS {
             for k in 0..=OVERTAKE_STEPS {
                 let t = OVERTAKE_AHEAD_S * k as Real / OVERTAKE_STEPS as Real;
                 standing.extend(seen.iter().map(|p| p + velocity * t));
@@ -982,7 +991,7 @@ mod tests {
     }
 
     #[test]
-    fn a_trolley_is_walked_round_while_it_stands_or_is_being_overtaken() {
+    fn a_trolley_is_walked_round_while_it_stands_creeps_or_is_being_overtaken() {
         let (here, north, keep) = (p(10.0, 10.0), Vector2::new(0.0, 1.0), BODY.keep_m());
         let v = |vx: Real, vy: Real| Vector2::new(vx, vy);
         let places = |o: &mut Overtaking, bearing: Vector2<Real>, seen: &[Point2<Real>], vel| {
@@ -996,73 +1005,85 @@ mod tests {
         let round = |at: Point2<Real>, vel: Vector2<Real>| {
             !places(&mut Overtaking::default(), north, &[at], vel).is_empty()
         };
-        // Standing or creeping: where it is, whichever way the walker goes.
+        // Standing: where it is, whichever way the walker goes.
         let mut o = Overtaking::default();
         assert_eq!(
             places(&mut o, north, &[p(10.0, 12.0)], v(0.0, 0.0)),
             [p(10.0, 12.0)]
         );
-        let creeping = [p(9.0, 9.0), p(9.0, 8.9)];
+        let still = [p(9.0, 9.0), p(9.0, 8.9)];
         assert_eq!(
-            places(&mut o, Vector2::zeros(), &creeping, v(0.2, 0.0)),
-            creeping
+            places(&mut o, Vector2::zeros(), &still, v(0.04, 0.0)),
+            still
         );
+        // Creeping, whichever way: where it is seen and where it will be a second on, coming
+        // at the walker and across its way too.
+        let creeping = places(&mut o, Vector2::zeros(), &still, v(0.2, 0.0));
+        assert_eq!(creeping.len(), 2 * (OVERTAKE_STEPS + 1));
+        assert!(creeping.contains(&still[0]) && creeping.contains(&still[1]));
+        assert!(creeping.iter().any(|c| (c - p(9.2, 8.9)).norm() < 1e-9));
+        assert!(round(p(10.0, 12.0), v(0.0, -0.45)));
+        assert!(round(p(9.0, 10.5), v(0.4, -0.1)));
         // Ahead on the walker's way, going that way slower: walked round where it is seen and
         // where it will be a second on.
-        let ahead = places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.4));
+        let ahead = places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.6));
         assert_eq!(ahead.len(), OVERTAKE_STEPS + 1);
         assert_eq!(ahead.first(), Some(&p(10.0, 11.0)));
-        assert!((ahead.last().unwrap() - p(10.0, 11.4)).norm() < 1e-9);
+        assert!((ahead.last().unwrap() - p(10.0, 11.6)).norm() < 1e-9);
         // Level beside or just passed but not seen before: not one being overtaken.
-        assert!(!round(p(9.1, 10.0), v(0.0, 0.4)));
+        assert!(!round(p(9.1, 10.0), v(0.0, 0.6)));
         // Once overtaken: still while level, just passed, and after the walker has turned
         // across the trolley's way, until it is past it by the kept distance.
         for at in [p(9.1, 10.0), p(9.1, 9.2), p(9.1, 10.0 - keep + 0.01)] {
             assert!(
-                !places(&mut o, north, &[at], v(0.0, 0.4)).is_empty(),
+                !places(&mut o, north, &[at], v(0.0, 0.6)).is_empty(),
                 "{at:?}"
             );
         }
         let west = Vector2::new(-1.0, 0.0);
-        assert!(!places(&mut o, west, &[p(10.5, 9.5)], v(0.0, 0.4)).is_empty());
+        assert!(!places(&mut o, west, &[p(10.5, 9.5)], v(0.0, 0.6)).is_empty());
         let seen = [p(9.1, 10.0 - keep - 0.01), p(9.1, 9.5)];
         assert_eq!(
-            places(&mut o, north, &seen, v(0.0, 0.4)).len(),
+            places(&mut o, north, &seen, v(0.0, 0.6)).len(),
             2 * (OVERTAKE_STEPS + 1)
         );
-        assert!(places(&mut o, north, &[p(9.1, 10.0 - keep - 0.01)], v(0.0, 0.4)).is_empty());
+        assert!(places(&mut o, north, &[p(9.1, 10.0 - keep - 0.01)], v(0.0, 0.6)).is_empty());
         // Over: seen level again, it is not overtaken again.
-        assert!(places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.4)).is_empty());
+        assert!(places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.6)).is_empty());
         // One that speeds up to the walker's pace ends the overtake; so does losing sight of it.
-        assert!(!places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.4)).is_empty());
+        assert!(!places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.6)).is_empty());
         assert!(places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.95)).is_empty());
-        assert!(places(&mut o, north, &[p(10.0, 10.5)], v(0.0, 0.4)).len() > 1);
+        assert!(places(&mut o, north, &[p(10.0, 10.5)], v(0.0, 0.6)).len() > 1);
         o.forget(7);
-        assert!(places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.4)).is_empty());
-        // Coming at the walker, crossing its way, or as fast as it: the trolley's planner's
-        // business.
-        assert!(!round(p(10.0, 12.0), v(0.0, -0.4)));
+        assert!(places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.6)).is_empty());
+        // Coming at the walker, crossing its way (turning off at 54°), or as fast as it, at
+        // speed: the trolley's planner's business.
+        assert!(!round(p(10.0, 12.0), v(0.0, -0.6)));
         assert!(!round(p(9.0, 10.5), v(0.6, 0.0)));
-        assert!(!round(p(9.0, 10.5), v(0.345, 0.254)));
-        assert!(round(p(9.0, 10.5), v(0.15, 0.4)));
+        assert!(!round(p(9.0, 10.5), v(0.476, 0.35)));
+        assert!(round(p(9.0, 10.5), v(0.2, 0.55)));
         assert!(!round(p(10.0, 11.0), v(0.0, 0.95)));
-        // A walker with nowhere to go overtakes nothing.
+        // A walker with nowhere to go overtakes nothing (but still goes round a creeper).
         let mut o = Overtaking::default();
-        assert!(places(&mut o, Vector2::zeros(), &[p(10.0, 11.0)], v(0.0, 0.4)).is_empty());
+        assert!(places(&mut o, Vector2::zeros(), &[p(10.0, 11.0)], v(0.0, 0.6)).is_empty());
     }
 
-    /// The smallest footprint gap, on true positions, between a walker at 1.0 m/s overtaking a
-    /// trolley at 0.4 m/s up a corridor and turning across its way, towards `to_x`, `turn_m`
-    /// beyond where the trolley started. The walker sees the trolley as the live store shows
-    /// it: at its waypoint, 0.2 s ahead of where it is, and at its last pose, 0.15 s behind.
-    fn overtaking_gap(turn_m: Real, to_x: Real) -> Real {
+    /// The smallest footprint gap, on true positions, between a walker at 1.0 m/s going along
+    /// `route` from `from`, and a trolley whose velocity at each tick is `drive(t_s)`, driving
+    /// on whatever the walker does (no planner giving way), from `trolley`. The walker sees the
+    /// trolley as the live store shows it: at its waypoint, 0.2 s ahead of where it is, and at
+    /// its last pose, 0.15 s behind.
+    fn gap_walking(
+        from: Point2<Real>,
+        route: Vec<Point2<Real>>,
+        mut trolley: Point2<Real>,
+        drive: impl Fn(Real) -> Vector2<Real>,
+    ) -> Real {
         let f = floor(vec![]);
-        let v = Vector2::new(0.0, 0.4);
-        let mut trolley = p(10.0, 4.0);
-        let route = vec![p(10.0, 4.0 + turn_m), p(to_x, 4.0 + turn_m)];
-        let mut walk = Walk::new(p(10.0, 1.0), route, 1.0, BODY);
+        let mut walk = Walk::new(from, route, 1.0, BODY);
         let (mut overtaking, mut gap) = (Overtaking::default(), Real::INFINITY);
-        for _ in 0..400 {
+        for k in 0..400 {
+            let v = drive(k as Real * 0.1);
             let seen = [trolley + v * 0.2, trolley - v * 0.15];
             let mut standing = Vec::new();
             overtaking.walk_round(&mut standing, &walk, 1, &seen, v);
@@ -1079,17 +1100,60 @@ mod tests {
 
     #[test]
     fn a_walker_overtaking_a_slow_trolley_goes_on_round_it_before_turning_across_its_way() {
-        // Turning either way, from just past the trolley to well beyond where it is overtaken.
-        // Going round only where it stood each tick came within 0.104 m of it (turning 7.25 m
-        // on); dropping it once level, within 0.213 m.
-        for i in 0..25 {
-            for to_x in [4.0, 16.0] {
-                let turn_m = 2.0 + 0.25 * i as Real;
-                let gap = overtaking_gap(turn_m, to_x);
-                assert!(
-                    gap >= BODY.comfort_m - 0.05,
-                    "turn at {turn_m} m towards x {to_x}: gap {gap:.3} m"
-                );
+        // Turning either way, from just past the trolley to well beyond where it is overtaken,
+        // a creeping trolley and one at 0.7 m/s. Going round one at 0.4 m/s only where it
+        // stood each tick came within 0.104 m of it (turning 7.25 m on); dropping it once
+        // level, within 0.213 m. Between the two, at 0.5–0.6 m/s, the walker is past the
+        // trolley by the kept distance only just before its turn, and crossing its way comes
+        // within 0.18 m of one that drives on blind: there the trolley's planner brakes for
+        // the person crossing ahead, as it does for anyone in its way.
+        for speed in [0.4, 0.7] {
+            for i in 0..25 {
+                for to_x in [4.0, 16.0] {
+                    let turn_m = 2.0 + 0.25 * i as Real;
+                    let route = vec![p(10.0, 4.0 + turn_m), p(to_x, 4.0 + turn_m)];
+                    let v = Vector2::new(0.0, speed);
+                    let gap = gap_walking(p(10.0, 1.0), route, p(10.0, 4.0), |_| v);
+                    assert!(
+                        gap >= BODY.comfort_m - 0.05,
+                        "{speed} m/s, turn at {turn_m} m towards x {to_x}: gap {gap:.3} m"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_walker_goes_round_a_trolley_creeping_across_or_at_its_way() {
+        // A walker going east at 1 m/s; a trolley creeping at 0.32–0.48 m/s from 45° to 180°
+        // off the walker's heading, timed to meet the walker's straight way anywhere from
+        // 1.5 s before to 1.5 s after the walker gets there. Walking on past anything that
+        // moved at 0.3 m/s or more met one at 0.33 m/s, boxed in by a lane wall, 0.02 m deep
+        // (CI); going round a creeping one only where it stood each tick cut back in front of
+        // it, 0.163 m from it (0.32 m/s at 45°).
+        let (from, to) = (p(4.0, 10.0), p(16.0, 10.0));
+        for speed in [0.32, 0.4, 0.48] {
+            for deg in [45.0, 90.0, 106.0, 135.0, 180.0] {
+                for lead_s in [-1.5, -0.75, 0.0, 0.75, 1.5] {
+                    let a = (deg as Real).to_radians();
+                    let v = Vector2::new(a.cos(), a.sin()) * speed;
+                    // It creeps for 2 s, through (10, 10) 1 s in, when the walker gets there
+                    // (6 s on) plus `lead_s`, and stands before and after.
+                    let start = p(10.0, 10.0) - v;
+                    let (go, stop) = (5.0 + lead_s, 7.0 + lead_s);
+                    let drive = |t: Real| {
+                        if (go..stop).contains(&t) {
+                            v
+                        } else {
+                            Vector2::zeros()
+                        }
+                    };
+                    let gap = gap_walking(from, vec![to], start, drive);
+                    assert!(
+                        gap >= BODY.comfort_m - 0.05,
+                        "{speed} m/s at {deg}°, {lead_s} s: gap {gap:.3} m"
+                    );
+                }
             }
         }
     }
