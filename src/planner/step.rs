@@ -1222,7 +1222,7 @@ fn step_gap(o: &MovingObstacle, mid: Point2<Real>, p1: Point2<Real>) -> Real {
 /// (the rule of responsibility-sensitive safety), so the one ahead need not flee from it.
 fn stop_gap(
     o: &MovingObstacle,
-    at: &[(Real, Point2<Real>)],
+    at: &[(Real, Point2<Real>); HORIZON_SAMPLES + 1],
     (theirs, dt_s): (&MotionProfile, Real),
 ) -> Real {
     let (now, bound_r) = o.bounding_circle_at(o.now);
@@ -1235,9 +1235,14 @@ fn stop_gap(
             next + o.velocity * t
         }
     };
-    let rel = |(t, q): (Real, Point2<Real>)| q - centre(t);
-    at.windows(2)
-        .map(|w| segment_origin_distance(rel(w[0]), rel(w[1])) - bound_r)
+    // Each sample's place relative to the obstacle, once: every one but the ends starts one
+    // piece and ends the one before.
+    let mut rel = [Vector2::zeros(); HORIZON_SAMPLES + 1];
+    for (slot, &(t, q)) in rel.iter_mut().zip(at) {
+        *slot = q - centre(t);
+    }
+    rel.windows(2)
+        .map(|w| segment_origin_distance(w[0], w[1]) - bound_r)
         .fold(Real::INFINITY, Real::min)
 }
 
