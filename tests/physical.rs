@@ -107,6 +107,84 @@ impl Watch {
     }
 }
 
+/// What the watcher saw over the last [`HISTORY_FRAMES`] frames, one every
+/// [`HISTORY_EVERY`] samples: a breach with a person prints how the two came to meet.
+#[derive(Default)]
+struct History {
+    samples: u64,
+    frames: std::collections::VecDeque<Frame>,
+}
+
+/// One frame of [`History`]: every trolley's true position and velocity (the devices'; the
+/// board's for the others), the board, and the people [m, m/s].
+struct Frame {
+    t_ms: u64,
+    at: Vec<(u32, [f64; 2], [f64; 2])>,
+    board: Vec<tillway::runtime::fleet::BoardEntry>,
+    people: Vec<([f32; 2], [f32; 2], f32)>,
+}
+
+/// A history frame every this many samples (the watcher samples every 20 ms) [–].
+const HISTORY_EVERY: u64 = 5;
+/// Frames kept: 3 s [–].
+const HISTORY_FRAMES: usize = 30;
+/// People this near a trolley are in its trace [m, centre to centre].
+const TRACE_NEAR_M: f64 = 2.5;
+
+impl History {
+    fn see(
+        &mut self,
+        t_ms: u64,
+        at: &[(u32, [f64; 2], [f64; 2])],
+        board: &[tillway::runtime::fleet::BoardEntry],
+        people: &[([f32; 2], [f32; 2], f32)],
+    ) {
+        self.samples += 1;
+        if self.samples % HISTORY_EVERY != 1 {
+            return;
+        }
+        if self.frames.len() == HISTORY_FRAMES {
+            self.frames.pop_front();
+        }
+        self.frames.push_back(Frame {
+            t_ms,
+            at: at.to_vec(),
+            board: board.to_vec(),
+            people: people.to_vec(),
+        });
+    }
+
+    /// Trolley `n` over the kept frames, one line each: its true position and velocity, the
+    /// board's position, velocity and trail for it, and every person within
+    /// [`TRACE_NEAR_M`] (position, velocity).
+    fn trace(&self, n: u32) -> String {
+        let mut out = Vec::new();
+        for f in &self.frames {
+            let Some(&(_, p, u)) = f.at.iter().find(|e| e.0 == n) else {
+                continue;
+            };
+            let told = f.board.iter().find(|e| e.trolley == n).map(|e| {
+                let trail = e.trail.map(|t| [t.x, t.y]);
+                ([e.pos.x, e.pos.y], [e.vel.x, e.vel.y], trail)
+            });
+            let near: Vec<String> = f
+                .people
+                .iter()
+                .filter(|(c, _, _)| {
+                    (p[0] - f64::from(c[0])).hypot(p[1] - f64::from(c[1])) < TRACE_NEAR_M
+                })
+                .map(|(c, v, _)| format!("{c:.2?} {v:.2?}"))
+                .collect();
+            out.push(format!(
+                "    {} ms: true {p:.2?} {u:.2?}; board {told:.2?}; people {}",
+                f.t_ms,
+                near.join(", ")
+            ));
+        }
+        out.join("\n")
+    }
+}
+
 /// How a person at `c` walking `v` meets a trolley at `p` driving `u`: the closing speed
 /// [m/s] (positive: coming closer), and the person's heading against the trolley's, in degrees
 /// (0 walking with it, 180 straight at it; none when either stands).
@@ -258,6 +336,7 @@ async fn thirty_devices(radius_m: Option<&str>) {
             (fleet.clone(), active.clone(), watch.clone(), done.clone());
         async move {
             let world = &fleet.map().world;
+            let mut history = History::default();
             while !done.is_cancelled() {
                 let t_ms = epoch.elapsed().as_millis() as u64;
                 let devices = active.lock().unwrap().clone();
@@ -280,6 +359,7 @@ async fn thirty_devices(radius_m: Option<&str>) {
                         }),
                 );
                 let people = fleet.people();
+                history.see(t_ms, &at, &board, &people);
                 let mut w = watch.lock().unwrap().clone();
                 w.samples += 1;
                 for (i, &(a, p, u)) in at.iter().enumerate() {
@@ -343,8 +423,9 @@ async fn thirty_devices(radius_m: Option<&str>) {
                             );
                             w.breach(a, "person", t_ms, || {
                                 format!(
-                                    "{t_ms} ms: trolley {a} at {p:.2?}, person at {c:.2?}, {d:.3} m: {}",
-                                    encounter(p, u, c, v)
+                                    "{t_ms} ms: trolley {a} at {p:.2?}, person at {c:.2?}, {d:.3} m: {}\n{}",
+                                    encounter(p, u, c, v),
+                                    history.trace(a)
                                 )
                             });
                         }
