@@ -1056,6 +1056,14 @@ mod tests {
         assert!(places(&mut o, north, &[p(10.0, 10.5)], v(0.0, 0.6)).len() > 1);
         o.forget(7);
         assert!(places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.6)).is_empty());
+        // One that comes to a stand is walked round as standing, and its overtake is over: set
+        // off again level beside the walker, it is not one being overtaken.
+        assert!(!places(&mut o, north, &[p(10.0, 11.0)], v(0.0, 0.6)).is_empty());
+        assert_eq!(
+            places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.0)),
+            [p(9.1, 10.0)]
+        );
+        assert!(places(&mut o, north, &[p(9.1, 10.0)], v(0.0, 0.6)).is_empty());
         // Coming at the walker, crossing its way (turning off at 54°), or as fast as it, at
         // speed: the trolley's planner's business.
         assert!(!round(p(10.0, 12.0), v(0.0, -0.6)));
